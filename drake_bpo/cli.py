@@ -1,0 +1,167 @@
+"""The ``drake-bpo`` command line: parsing and printing only; the work lives in the library modules.
+
+Every command turns drake_bpo's own errors into one line on stderr and exit status 1; usage errors exit
+with status 2 (argparse). Drake's exceptions never reach the user as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from drake_bpo.errors import DrakeBpoError
+
+
+def _default_task() -> Path:
+    from drake_bpo.generate import example_task_path
+
+    return example_task_path()
+
+
+# ---- inspect ------------------------------------------------------------------------------------------
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from drake_bpo.task import load_task
+
+    bad = 0
+    for i, path in enumerate(args.tasks):
+        if i:
+            print()
+        try:
+            task = load_task(path)
+        except DrakeBpoError as e:
+            print(f"invalid: {e}", file=sys.stderr)
+            bad += 1
+            continue
+        print(task.summary())
+    return 1 if bad else 0
+
+
+# ---- robot --------------------------------------------------------------------------------------------
+def cmd_robot(args: argparse.Namespace) -> int:
+    from drake_bpo.robot import Robot, export_urdf, load_module_set, robot_spec
+
+    ms = load_module_set(args.module_set) if args.module_set else None
+    spec = robot_spec(args.modules, ms, source="--modules")
+    robot = Robot(spec)
+    print(robot.summary())
+    if args.urdf:
+        export_urdf(spec, args.urdf)
+        print(f"wrote {args.urdf}")
+    return 0
+
+
+# ---- evaluate -----------------------------------------------------------------------------------------
+def _base_pose(values: list[float]):
+    from drake_bpo.space import pose_from_xyz_rotvec
+
+    if len(values) not in (3, 6):
+        raise SystemExit("drake-bpo: error: --base takes 3 numbers (x y z in m) or 6 (x y z rx ry rz, "
+                         f"axis-angle in rad), but got {len(values)}")
+    return pose_from_xyz_rotvec(values)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from drake_bpo.solver import SolverOptions, TaskSolver
+    from drake_bpo.task import load_task
+
+    task = load_task(args.task)
+    solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost))
+    result = solver.evaluate(_base_pose(args.base), rng=np.random.default_rng(args.seed))
+    if args.json:
+        print(json.dumps(result.summary_dict(), indent=2))
+    else:
+        print(result.report())
+    if args.out and result.success:
+        from drake_bpo.solution import write_solution
+
+        write_solution(result.to_solution(solver), args.out)
+        print(f"wrote {args.out}")
+    elif args.out:
+        print(f"no solution written: {result.reason}", file=sys.stderr)
+    return 0 if result.success else 1
+
+
+# ---- validate -----------------------------------------------------------------------------------------
+def cmd_validate(args: argparse.Namespace) -> int:
+    from drake_bpo.solution import load_solution
+    from drake_bpo.task import load_task
+    from drake_bpo.validate import validate
+
+    task = load_task(args.task)
+    solution = load_solution(args.solution)
+    report = validate(task, solution)
+    print(report.text())
+    return 0 if report.valid else 1
+
+
+# ---- solve --------------------------------------------------------------------------------------------
+def cmd_solve(args: argparse.Namespace) -> int:
+    from drake_bpo.optimizers.run import solve_cli
+
+    return solve_cli(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="drake-bpo", description="Robot base-pose optimization on Drake: "
+                                "where to place a robot's base for the shortest collision-free cycle.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("inspect", help="load tasks and print a summary of each (exit 1 if any is invalid)")
+    s.add_argument("tasks", nargs="+", type=Path, metavar="TASK", help="CoBRA task JSON files")
+    s.set_defaults(func=cmd_inspect)
+
+    s = sub.add_parser("robot", help="print the assembled robot (joints, limits, reach); export it as URDF")
+    s.add_argument("--modules", nargs="+", default=None, metavar="ID",
+                   help="module order (default: the study's 105 2 2 24 2 25 1 1 1 GEP2010IL)")
+    s.add_argument("--module-set", type=Path, default=None, help="module-set JSON (default: bundled modrob-gen2)")
+    s.add_argument("--urdf", type=Path, default=None, help="write the robot as one self-contained URDF")
+    s.set_defaults(func=cmd_robot)
+
+    s = sub.add_parser("evaluate", help="the cost of one base pose: stage reached, cycle time, stage timings")
+    s.add_argument("task", type=Path, help="CoBRA task JSON")
+    s.add_argument("--base", nargs="+", type=float, required=True, metavar="V",
+                   help="x y z [m] and optionally rx ry rz (axis-angle, rad) of the base in world")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    s.add_argument("--out", type=Path, default=None, help="write the solution (CoBRA format) on success")
+    s.add_argument("--seed", type=int, default=0, help="seed of the IK restarts (default 0)")
+    s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
+    s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("validate", help="re-check a solution from scratch (exit 0 valid, 1 invalid)")
+    s.add_argument("task", type=Path)
+    s.add_argument("solution", type=Path)
+    s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("solve", help="optimize the base pose of a task (default: the bundled example)")
+    s.add_argument("task", type=Path, nargs="?", default=None, help="CoBRA task JSON (default: bundled example)")
+    s.add_argument("--optimizer", default="random", help="dummy, random, ga, bo or sgd (default random)")
+    s.add_argument("--space", default="xyz", choices=["xyz", "xyz_rotvec"], help="parameter space (default xyz)")
+    s.add_argument("--budget", type=float, default=30.0, help="CPU-time budget [s] (default 30)")
+    s.add_argument("--seed", type=int, default=1, help="seed (default 1)")
+    s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
+    s.add_argument("--params", type=Path, default=None, help="YAML file of optimizer hyperparameters")
+    s.add_argument("--out", type=Path, default=Path("out/solve"), help="output folder (default out/solve)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_solve)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DrakeBpoError as e:
+        print(f"drake-bpo {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"drake-bpo {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""Inverse kinematics per goal: pose-only IK, then collision-free IK, with Drake's InverseKinematics.
+
+Two programs per goal are built once per scene and reused for every base pose (only the bounds that pin
+the virtual base joints and the initial guess change):
+
+1. pose: TCP position inside the goal's tolerance box (in the goal's nominal frame, shrunk by
+   ``tolerance_fraction`` so the validator's exact check passes), orientation within the goal's
+   ``Theta_R`` bound (shrunk likewise), joint position limits.
+2. clearance: the same plus MinimumDistanceLowerBoundConstraint (robot–obstacle and robot–robot,
+   neighbouring modules filtered) at ``margin``.
+
+A pose-only answer is checked with the collision checker first and the clearance program runs only when
+it is closer than the margin (MEASURED.md: the distance constraint inside SNOPT has a heavy tail; this
+two-step is ~50× faster in most cases). Every accepted solution is re-checked with the collision checker
+and, when the task has a ``tau`` constraint, for static (gravity) torque within the limits.
+
+Units: m, rad, N·m. Frames: W world, B base, T TCP, G goal.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import SnoptSolver
+
+from drake_bpo.scene import Scene
+from drake_bpo.task import Goal
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Settings of the per-goal IK.
+
+    Attributes:
+        restarts: pose-only attempts per goal (random starts after the warm starts).
+        max_solutions: distinct collision-free solutions kept per goal.
+        min_solutions: the clearance program runs only while fewer solutions than this were found.
+        clearance_solves: at most this many clearance-program solves per goal.
+        margin: clearance [m] every IK solution keeps from obstacles and from the robot itself.
+        tolerance_fraction: the share of each goal tolerance that IK aims for (safety for validation).
+        distinct: two solutions are distinct when some joint differs by more than this [rad] modulo 2π.
+        time_per_goal: CPU-time cap [s] for one goal's search.
+        major_iterations: SNOPT's major iteration limit per solve.
+    """
+
+    restarts: int = 10
+    max_solutions: int = 3
+    min_solutions: int = 1
+    clearance_solves: int = 3
+    margin: float = 0.01
+    tolerance_fraction: float = 0.5
+    distinct: float = 0.3
+    time_per_goal: float = 0.25
+    major_iterations: int = 150
+
+
+@dataclass
+class GoalIKResult:
+    """Solutions for one goal. ``pose_found`` says whether pose-only IK ever succeeded."""
+
+    solutions: list[np.ndarray] = field(default_factory=list)
+    pose_found: bool = False
+    attempts: int = 0
+    clearance_solves: int = 0
+    reason: str = ""
+    pose_seconds: float = 0.0
+    clearance_seconds: float = 0.0
+
+
+class _Program:
+    """One InverseKinematics program and the binding that pins the base coordinates."""
+
+    def __init__(self, scene: Scene, goal: Goal, options: IKOptions, clearance: bool):
+        self.scene = scene
+        plant = scene.plant
+        self.context = scene.diagram.CreateDefaultContext()
+        self.ik = InverseKinematics(plant, scene.plant_context(self.context), with_joint_limits=True)
+        q = self.ik.q()
+        tol = goal.tolerance
+        box = tol.position_box()
+        f = options.tolerance_fraction
+        if box is not None:
+            lo, hi = box
+        else:
+            r = tol.max_distance() if tol.max_distance() is not None else 1e-3
+            lo, hi = -np.full(3, r / math.sqrt(3)), np.full(3, r / math.sqrt(3))
+        self.ik.AddPositionConstraint(scene.robot.tcp_frame, np.zeros(3), plant.world_frame(), goal.X_WG,
+                                      f * np.asarray(lo), f * np.asarray(hi))
+        angle = tol.max_angle()
+        if angle is not None:
+            self.ik.AddOrientationConstraint(plant.world_frame(), goal.X_WG.rotation(), scene.robot.tcp_frame,
+                                             RigidTransform().rotation(), f * angle)
+        if clearance:
+            self.ik.AddMinimumDistanceLowerBoundConstraint(options.margin, 0.05)
+        self.prog = self.ik.get_mutable_prog()
+        self.base_vars = q[scene.base_q_index]
+        self.arm_vars = q[scene.arm_q_index]
+        nb = len(scene.base_q_index)
+        self.base_binding = self.prog.AddBoundingBoxConstraint(np.zeros(nb), np.zeros(nb), self.base_vars) if nb else None
+        self.solver = SnoptSolver()
+        self.prog.SetSolverOption(self.solver.solver_id(), "Major iterations limit", options.major_iterations)
+        self.q_all = q
+
+    def solve(self, X_WB: RigidTransform | None, q0: np.ndarray) -> np.ndarray | None:
+        """Solve from the arm start q0 at base X_WB; the arm q on success, else None."""
+        b = self.scene.base_coordinates(X_WB) if self.base_binding is not None else None
+        if b is not None:
+            self.base_binding.evaluator().set_bounds(b, b)
+        guess = self.scene.full_q(X_WB, q0)
+        try:
+            result = self.solver.Solve(self.prog, guess, None)
+        except RuntimeError:  # a Drake/SNOPT failure is a failed attempt, never an exception upward
+            return None
+        if not result.is_success():
+            return None
+        return result.GetSolution(self.arm_vars)
+
+
+def wrap_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The 2π-equivalent of q closest to ref, joint by joint, within [lower, upper] [rad]."""
+    out = np.array(q, float)
+    for i in range(len(out)):
+        k = np.round((ref[i] - out[i]) / TWO_PI)
+        for cand in (out[i] + k * TWO_PI, out[i] + (k - 1) * TWO_PI, out[i] + (k + 1) * TWO_PI):
+            if lower[i] <= cand <= upper[i] and abs(cand - ref[i]) < abs(out[i] - ref[i]) + 1e-12:
+                out[i] = cand
+        if not lower[i] <= out[i] <= upper[i]:
+            out[i] = q[i]
+    return out
+
+
+def _angular_distance(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
+    return float(d.max())
+
+
+class GoalIK:
+    """IK for every goal of a scene's task; programs are built on first use and reused.
+
+    Example:
+        >>> ik = GoalIK(scene)
+        >>> res = ik.solve_goal(0, X_WB, rng)
+        >>> res.solutions      # list of arm configurations [rad]
+    """
+
+    def __init__(self, scene: Scene, options: IKOptions | None = None):
+        self.scene = scene
+        self.options = options or IKOptions()
+        self.goals = list(scene.task.ordered_goals())
+        self._pose: dict[int, _Program] = {}
+        self._clear: dict[int, _Program] = {}
+        self.warm: dict[int, list[np.ndarray]] = {}
+        lim = scene.limits
+        self._lo = np.maximum(lim.q_lower, -math.pi)
+        self._hi = np.minimum(lim.q_upper, math.pi)
+        self.check_torque = "tau" in scene.task.joint_limits
+
+    def _program(self, i: int, clearance: bool) -> _Program:
+        cache = self._clear if clearance else self._pose
+        if i not in cache:
+            cache[i] = _Program(self.scene, self.goals[i], self.options, clearance)
+        return cache[i]
+
+    def torque_ok(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
+        tau = self.scene.gravity_torque(X_WB, q)
+        return bool(np.all(np.abs(tau) <= self.scene.limits.tau_max))
+
+    def check(self, X_WB: RigidTransform | None, q: np.ndarray) -> tuple[str, float]:
+        """('', d) when q keeps the margin (d = smallest distance, m) and the static torque limits;
+        else ('clearance', d) or ('static torque over limit', d)."""
+        d = self.scene.min_distance(X_WB, q, influence=self.options.margin + 0.05)
+        if d < 0.9 * self.options.margin:
+            return "clearance", d
+        if self.check_torque and not self.torque_ok(X_WB, q):
+            return "static torque over limit", d
+        return "", d
+
+    def solve_goal(self, i: int, X_WB: RigidTransform | None, rng: np.random.Generator,
+                   deadline: float | None = None) -> GoalIKResult:
+        """Search distinct collision-free IK solutions of goal i at base X_WB.
+
+        Phase 1, pose-only IK (about 2 ms a solve) from the warm starts of earlier calls for this goal,
+        then from uniform random configurations; answers clear of collisions by the margin (and within
+        the static torque limits) are kept. Phase 2, only while fewer than ``min_solutions`` were kept:
+        the clearance program (about 30 ms a solve) from the colliding answers, closest to free first.
+        Stops at ``max_solutions``, after the attempts, at ``time_per_goal`` CPU seconds, or at the
+        absolute ``deadline`` (time.process_time())."""
+        opt = self.options
+        res = GoalIKResult()
+        stop = time.process_time() + opt.time_per_goal
+        if deadline is not None:
+            stop = min(stop, deadline)
+        starts = list(self.warm.get(i, []))
+        pose_prog = self._program(i, False)
+        colliding: list[tuple[float, np.ndarray]] = []
+
+        def new(q: np.ndarray) -> bool:
+            return not any(_angular_distance(q, s) < opt.distinct for s in res.solutions)
+
+        for k in range(len(starts) + opt.restarts):
+            if len(res.solutions) >= opt.max_solutions:
+                break
+            if time.process_time() > stop:
+                res.reason = "IK time limit"
+                break
+            q0 = starts[k] if k < len(starts) else rng.uniform(self._lo, self._hi)
+            t0 = time.process_time()
+            q = pose_prog.solve(X_WB, q0)
+            res.pose_seconds += time.process_time() - t0
+            res.attempts += 1
+            if q is None or not new(q):
+                continue
+            res.pose_found = True
+            why, d = self.check(X_WB, q)
+            if not why:
+                res.solutions.append(q)
+            elif why == "clearance":
+                colliding.append((d, q))
+            else:
+                res.reason = why
+        if len(res.solutions) < opt.min_solutions and colliding:
+            colliding.sort(key=lambda c: -c[0])
+            for d, q0 in colliding[: opt.clearance_solves]:
+                if len(res.solutions) >= opt.min_solutions or time.process_time() > stop:
+                    break
+                t0 = time.process_time()
+                q = self._program(i, True).solve(X_WB, q0)
+                res.clearance_seconds += time.process_time() - t0
+                res.clearance_solves += 1
+                if q is None or not new(q):
+                    continue
+                why, _ = self.check(X_WB, q)
+                if not why:
+                    res.solutions.append(q)
+                else:
+                    res.reason = why
+        if res.solutions:
+            res.reason = ""
+            self.warm[i] = [s.copy() for s in res.solutions]
+        elif not res.pose_found:
+            res.reason = res.reason or "no IK solution for the goal pose"
+        elif not res.reason or colliding:
+            res.reason = "no collision-free IK solution"
+        return res

@@ -1,0 +1,466 @@
+"""Modular robots: the module set, a module order, and its assembly into a Drake MultibodyPlant.
+
+A module set (``models/modrob_gen2.json``) lists modules, each a URDF file with named connector frames
+(conventions in ``models/make_modules.py``). A module order such as the study's
+``105, 2, 2, 24, 2, 25, 1, 1, 1, GEP2010IL`` is assembled by welding each module's output connector to
+the next module's input connector with the identity transform. The first module's ``base`` connector is
+the robot's base frame B; the gripper's TCP frame is T.
+
+Units: m, rad, rad/s, rad/s², N·m.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, ModelInstanceIndex, RevoluteJoint
+
+from drake_bpo.errors import RobotError
+
+STUDY_ORDER: tuple[str, ...] = ("105", "2", "2", "24", "2", "25", "1", "1", "1", "GEP2010IL")
+
+
+def models_dir() -> Path:
+    """The folder that holds the bundled module URDFs (``models/`` of the source tree)."""
+    return Path(str(resources.files("drake_bpo.models")))
+
+
+@dataclass(frozen=True)
+class Connector:
+    """A named connector frame of a module: ``role`` is 'in' or 'out'; two connectors fit when their
+    ``type`` and ``size`` are equal and one is 'out', the other 'in'."""
+
+    name: str
+    role: str
+    type: str
+    size: str
+
+
+@dataclass(frozen=True)
+class ModuleSpec:
+    """One module of a set: its URDF file, kind ('base', 'joint', 'link', 'gripper') and connectors."""
+
+    id: str
+    file: Path
+    kind: str
+    connectors: tuple[Connector, ...]
+    tcp: str | None = None
+
+    def connector(self, role: str) -> Connector | None:
+        found = [c for c in self.connectors if c.role == role]
+        return found[0] if found else None
+
+
+@dataclass(frozen=True)
+class ModuleSet:
+    """A module set description (``modrob_gen2.json``)."""
+
+    name: str
+    path: Path
+    modules: dict[str, ModuleSpec]
+    default_order: tuple[str, ...]
+
+
+def load_module_set(path: str | Path | None = None) -> ModuleSet:
+    """Read a module-set file; defaults to the bundled modrob-gen2 stand-in."""
+    path = Path(path) if path is not None else models_dir() / "modrob_gen2.json"
+    try:
+        raw = json.loads(path.read_text())
+    except OSError as e:
+        raise RobotError(path, "", f"cannot read module set: {e.strerror or e}") from None
+    except json.JSONDecodeError as e:
+        raise RobotError(path, "", f"malformed JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+    try:
+        modules = {}
+        for mid, m in raw["modules"].items():
+            file = (path.parent / m["file"]).resolve()
+            if not file.is_file():
+                raise RobotError(path, f"modules.{mid}.file", f"module file {file} does not exist")
+            connectors = tuple(Connector(c["name"], c["role"], c["type"], c["size"]) for c in m["connectors"])
+            modules[str(mid)] = ModuleSpec(str(mid), file, m["kind"], connectors, m.get("tcp"))
+        return ModuleSet(raw["name"], path, modules, tuple(raw["defaultOrder"]))
+    except (KeyError, TypeError) as e:
+        raise RobotError(path, "", f"missing or mistyped field {e}") from None
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Module ``parent`` (index in the order) connects its connector ``parent_connector`` to the
+    connector ``child_connector`` of module ``parent + 1``."""
+
+    parent: int
+    parent_connector: str
+    child: int
+    child_connector: str
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A module set and a valid module order. Build with :func:`robot_spec`."""
+
+    module_set: ModuleSet
+    order: tuple[str, ...]
+    connections: tuple[Connection, ...]
+
+    @property
+    def modules(self) -> list[ModuleSpec]:
+        return [self.module_set.modules[m] for m in self.order]
+
+    def cobra_connections(self) -> tuple[list, list]:
+        """``moduleConnection`` and ``baseConnection`` of a CoBRA solution file."""
+        conns = [[c.parent, c.parent_connector, c.child, c.child_connector] for c in self.connections]
+        base = [[0, self.modules[0].connector("in").name, 0]]
+        return conns, base
+
+
+def robot_spec(order: tuple[str, ...] | list[str] | None = None, module_set: ModuleSet | None = None,
+               source: str = "moduleOrder") -> RobotSpec:
+    """Check a module order against a module set and return the assembled description.
+
+    Raises:
+        RobotError: naming the module set file and ``moduleOrder[i]`` when a module is unknown, the first
+            module is not a base, the last is not a gripper, or two neighbours' connectors do not fit.
+    """
+    ms = module_set or load_module_set()
+    order = tuple(str(m) for m in (order if order is not None else ms.default_order))
+    if len(order) < 2:
+        raise RobotError(ms.path, source, f"a robot needs at least a base and a gripper, but got {list(order)}")
+    for i, m in enumerate(order):
+        if m not in ms.modules:
+            raise RobotError(ms.path, f"{source}[{i}]",
+                             f"unknown module {m!r}; the set {ms.name!r} has {sorted(ms.modules)}")
+    specs = [ms.modules[m] for m in order]
+    if specs[0].kind != "base":
+        raise RobotError(ms.path, f"{source}[0]", f"the first module must be a base, but {order[0]!r} is a {specs[0].kind}")
+    if specs[-1].kind != "gripper" or not specs[-1].tcp:
+        raise RobotError(ms.path, f"{source}[{len(order) - 1}]",
+                         f"the last module must be a gripper with a TCP, but {order[-1]!r} is a {specs[-1].kind}")
+    for i, s in enumerate(specs[1:-1], start=1):
+        if s.kind in ("base", "gripper"):
+            raise RobotError(ms.path, f"{source}[{i}]", f"a {s.kind} module ({order[i]!r}) can only be at the {'start' if s.kind == 'base' else 'end'}")
+    connections = []
+    for i in range(len(specs) - 1):
+        out, inn = specs[i].connector("out"), specs[i + 1].connector("in")
+        if out is None or inn is None or (out.type, out.size) != (inn.type, inn.size):
+            got = f"{order[i]!r} out {out and (out.type, out.size)} vs {order[i + 1]!r} in {inn and (inn.type, inn.size)}"
+            raise RobotError(ms.path, f"{source}[{i + 1}]", f"connectors do not fit: {got}")
+        connections.append(Connection(i, out.name, i + 1, inn.name))
+    if not any(s.kind == "joint" for s in specs):
+        raise RobotError(ms.path, source, "the module order has no joint module")
+    return RobotSpec(ms, order, tuple(connections))
+
+
+@dataclass
+class RobotInPlant:
+    """The robot's parts inside a MultibodyPlant (see :func:`add_robot`)."""
+
+    spec: RobotSpec
+    instances: list[ModelInstanceIndex]
+    base_frame: Frame  # B: the first module's 'base' connector
+    tcp_frame: Frame  # T: the gripper's TCP
+    joints: list[RevoluteJoint]  # in chain order: J1 ... Jn
+    bodies_per_module: list[list] = field(default_factory=list)
+
+    def position_indices(self) -> np.ndarray:
+        return np.array([j.position_start() for j in self.joints])
+
+    def velocity_indices(self) -> np.ndarray:
+        return np.array([j.velocity_start() for j in self.joints])
+
+
+def add_robot(plant: MultibodyPlant, spec: RobotSpec, parent_frame: Frame | None = None,
+              X_PB: RigidTransform | None = None, prefix: str = "robot") -> RobotInPlant:
+    """Add the robot to an unfinalized plant, its base frame B welded to ``parent_frame`` (default the
+    world) at ``X_PB`` (default identity). Model instances are named ``{prefix}_{i}_{module}``."""
+    parser = Parser(plant)
+    instances: list[ModelInstanceIndex] = []
+    for i, m in enumerate(spec.modules):
+        xml = m.file.read_text()
+        (inst,) = parser.AddModelsFromString(xml, "urdf")
+        plant.RenameModelInstance(inst, f"{prefix}_{i}_{m.id}")
+        instances.append(inst)
+    parent_frame = parent_frame or plant.world_frame()
+    base = plant.GetFrameByName(spec.modules[0].connector("in").name, instances[0])
+    plant.WeldFrames(parent_frame, base, X_PB or RigidTransform())
+    for c in spec.connections:
+        plant.WeldFrames(plant.GetFrameByName(c.parent_connector, instances[c.parent]),
+                         plant.GetFrameByName(c.child_connector, instances[c.child]), RigidTransform())
+    joints = []
+    bodies = []
+    for inst in instances:
+        for ji in plant.GetJointIndices(inst):
+            j = plant.get_joint(ji)
+            if isinstance(j, RevoluteJoint):
+                joints.append(j)
+        bodies.append([plant.get_body(b) for b in plant.GetBodyIndices(inst)])
+    tcp = plant.GetFrameByName(spec.modules[-1].tcp, instances[-1])
+    return RobotInPlant(spec, instances, base, tcp, joints, bodies)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint limits of the arm, J1..Jn: q [rad], v [rad/s], a [rad/s²], tau [N·m] (symmetric)."""
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    tau_max: np.ndarray
+
+
+class Robot:
+    """A robot assembled from modules, welded at the world origin, for queries that need no task:
+    forward kinematics, limits, reach, URDF export. Scenes (``drake_bpo.scene``) build their own plant.
+
+    Example:
+        >>> robot = Robot()                     # the study's module order
+        >>> robot.limits.a_max                  # rad/s²
+    """
+
+    def __init__(self, spec: RobotSpec | None = None):
+        self.spec = spec or robot_spec()
+        self.plant = MultibodyPlant(0.0)
+        self.parts = add_robot(self.plant, self.spec)
+        self.plant.Finalize()
+        self._context = self.plant.CreateDefaultContext()
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.parts.joints)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [f"J{i + 1} ({j.name()} of {self.plant.GetModelInstanceName(j.model_instance())})"
+                for i, j in enumerate(self.parts.joints)]
+
+    @cached_property
+    def limits(self) -> Limits:
+        return limits_of(self.plant, self.parts)
+
+    def tcp_pose(self, q: np.ndarray) -> RigidTransform:
+        """X_BT: the TCP pose in the base frame at joint positions q [rad]."""
+        self.plant.SetPositions(self._context, np.asarray(q, float))
+        return self.parts.tcp_frame.CalcPose(self._context, self.parts.base_frame)
+
+    def joint_origin(self, i: int, q: np.ndarray | None = None) -> np.ndarray:
+        """p_BJi: the origin of joint i (0-based) in the base frame [m]."""
+        self.plant.SetPositions(self._context, np.zeros(self.num_joints) if q is None else np.asarray(q, float))
+        return self.parts.joints[i].frame_on_child().CalcPose(self._context, self.parts.base_frame).translation()
+
+    @cached_property
+    def reach(self) -> "Reach":
+        return compute_reach(self)
+
+    def summary(self) -> str:
+        lim, r = self.limits, self.reach
+        lines = [f"robot: {self.spec.module_set.name} modules {' '.join(self.spec.order)}",
+                 f"  {self.num_joints} revolute joints; TCP frame '{self.parts.tcp_frame.name()}'",
+                 "  joint                          q range [rad]       v max [rad/s]  a max [rad/s²]  tau max [N·m]"]
+        for i, name in enumerate(self.joint_names):
+            lines.append(f"  {name:30s} [{lim.q_lower[i]:+7.3f}, {lim.q_upper[i]:+7.3f}]   {lim.v_max[i]:6.2f}"
+                         f"         {lim.a_max[i]:6.2f}          {lim.tau_max[i]:6.1f}")
+        lines += [f"  reach: TCP up to {r.tcp_from_center:.3f} m from the reach centre "
+                  f"({r.center[2]:.3f} m above B on the J1 axis); wrist (J5 origin) up to {r.wrist_from_center:.3f} m",
+                  f"  TCP farthest from the base origin: {r.tcp_from_base:.3f} m; "
+                  f"mass {self.mass():.2f} kg"]
+        return "\n".join(lines)
+
+    def mass(self) -> float:
+        return float(sum(self.plant.get_body(b).default_mass() for inst in self.parts.instances
+                         for b in self.plant.GetBodyIndices(inst)))
+
+
+def limits_of(plant: MultibodyPlant, parts: RobotInPlant) -> Limits:
+    """Read the arm's limits from a finalized plant (URDF ``<limit>`` incl. ``drake:acceleration``)."""
+    qi = parts.position_indices()
+    vi = parts.velocity_indices()
+    lower, upper = plant.GetPositionLowerLimits()[qi], plant.GetPositionUpperLimits()[qi]
+    v = plant.GetVelocityUpperLimits()[vi]
+    a = plant.GetAccelerationUpperLimits()[vi]
+    tau = np.full(len(parts.joints), np.inf)
+    for ai in plant.GetJointActuatorIndices():
+        act = plant.get_joint_actuator(ai)
+        for k, j in enumerate(parts.joints):
+            if act.joint().index() == j.index():
+                tau[k] = act.effort_limit()
+    return Limits(lower, upper, v, a, tau)
+
+
+@dataclass(frozen=True)
+class Reach:
+    """Reach of the arm in its base frame B [m]: every TCP position lies within ``tcp_from_center`` of
+    ``center`` (a point on the J1 axis at shoulder height), and within ``tcp_from_base`` of B's origin.
+
+    ``p_TW`` is the wrist point W (where the last two joint axes meet) in the TCP frame T, fixed for
+    every q; W lies within ``wrist_from_center`` of ``center``. None when those axes do not meet."""
+
+    center: np.ndarray
+    tcp_from_center: float
+    wrist_from_center: float
+    tcp_from_base: float
+    p_TW: np.ndarray | None = None
+
+    def can_reach(self, p_BG: np.ndarray, R_BG: np.ndarray | None = None, slack: float = 1e-3) -> bool:
+        """Necessary condition for the TCP to reach position p_BG [m] (with orientation R_BG, which
+        makes the wrist test available) from the base frame B."""
+        if np.linalg.norm(p_BG - self.center) > self.tcp_from_center + slack:
+            return False
+        if R_BG is not None and self.p_TW is not None:
+            p_BW = p_BG + R_BG @ self.p_TW
+            return bool(np.linalg.norm(p_BW - self.center) <= self.wrist_from_center + slack)
+        return True
+
+
+def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
+    """Maximum TCP distance by sampling joint space and polishing the best samples with a local search.
+
+    The centre is J2's origin projected onto the J1 axis (J1 is vertical in B)."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(seed)
+    lim = robot.limits
+    n = robot.num_joints
+    p_j2 = robot.joint_origin(1 if n > 1 else 0)
+    center = np.array([0.0, 0.0, p_j2[2]])
+
+    def tcp(q):
+        return robot.tcp_pose(q).translation()
+
+    lo = np.maximum(lim.q_lower, -math.pi)
+    hi = np.minimum(lim.q_upper, math.pi)
+    qs = rng.uniform(lo, hi, size=(samples, n))
+
+    p_TW = wrist_point(robot)
+
+    def wrist(q):
+        X_BT = robot.tcp_pose(q)
+        return X_BT @ p_TW
+
+    def best(fn):
+        d = np.array([np.linalg.norm(fn(q) - center) for q in qs])
+        top = qs[np.argsort(d)[-5:]]
+        out = d.max()
+        for q0 in top:
+            res = minimize(lambda q: -np.linalg.norm(fn(q) - center), q0, bounds=list(zip(lo, hi)),
+                           method="L-BFGS-B")
+            out = max(out, -res.fun)
+        return float(out)
+
+    d_base = np.array([np.linalg.norm(tcp(q)) for q in qs])
+    top = qs[np.argsort(d_base)[-5:]]
+    from_base = d_base.max()
+    for q0 in top:
+        res = minimize(lambda q: -np.linalg.norm(tcp(q)), q0, bounds=list(zip(lo, hi)), method="L-BFGS-B")
+        from_base = max(from_base, -res.fun)
+    wrist_reach = best(wrist) if p_TW is not None else best(tcp)
+    return Reach(center, best(tcp), wrist_reach, float(from_base), p_TW)
+
+
+def wrist_point(robot: Robot) -> np.ndarray | None:
+    """W in the TCP frame: the point where the axes of the last two joints meet (None if they miss)."""
+    if robot.num_joints < 2:
+        return None
+    q = np.zeros(robot.num_joints)
+    robot.plant.SetPositions(robot._context, q)
+    lines = []
+    for j in robot.parts.joints[-2:]:
+        X_BJ = j.frame_on_child().CalcPose(robot._context, robot.parts.base_frame)
+        lines.append((X_BJ.translation(), X_BJ.rotation().matrix() @ np.asarray(j.revolute_axis())))
+    (p1, u1), (p2, u2) = lines
+    # Closest points of two lines p1 + s u1, p2 + t u2.
+    w0 = p1 - p2
+    a, b, c, d, e = u1 @ u1, u1 @ u2, u2 @ u2, u1 @ w0, u2 @ w0
+    den = a * c - b * b
+    if abs(den) < 1e-12:
+        return None
+    s_, t_ = (b * e - c * d) / den, (a * e - b * d) / den
+    c1, c2 = p1 + s_ * u1, p2 + t_ * u2
+    if np.linalg.norm(c1 - c2) > 1e-9:
+        return None
+    return robot.tcp_pose(q).inverse() @ c1
+
+
+# ---- URDF export ---------------------------------------------------------------------------------
+
+def _origin_attrs(X: RigidTransform) -> dict[str, str]:
+    rpy = RollPitchYaw(X.rotation()).vector()
+    return {"xyz": " ".join(f"{v:.9g}" for v in X.translation()), "rpy": " ".join(f"{v:.9g}" for v in rpy)}
+
+
+def _frame_pose(el: ET.Element) -> RigidTransform:
+    xyz = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    rpy = [float(v) for v in el.get("rpy", "0 0 0").split()]
+    return RigidTransform(RollPitchYaw(rpy), xyz)
+
+
+def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | None = None) -> str:
+    """One self-contained URDF of the assembled robot (plain URDF: no Drake-only frames), loadable by
+    MoveIt, pybullet or Pinocchio. Link names are ``m{i}_{module link}``; the TCP is link ``tcp``.
+
+    Welds become fixed joints; connector frames are folded into the fixed joints' origins. The
+    acceleration limit stays as the ``drake:acceleration`` attribute, which other tools ignore."""
+    robot = ET.Element("robot", {"name": name or f"{spec.module_set.name}_" + "_".join(spec.order)})
+    robot.set("xmlns:drake", "http://drake.mit.edu")
+    frames: list[dict[str, tuple[str, RigidTransform]]] = []  # per module: frame name -> (link, X_LF)
+    for i, m in enumerate(spec.modules):
+        root = ET.fromstring(m.file.read_text())
+        pre = f"m{i}_"
+        fr: dict[str, tuple[str, RigidTransform]] = {}
+        for el in root:
+            tag = el.tag
+            if tag == "link":
+                el.set("name", pre + el.get("name"))
+                for sub in el.iter():
+                    if sub.tag in ("visual", "collision", "material") and sub.get("name"):
+                        sub.set("name", pre + sub.get("name"))
+                robot.append(el)
+            elif tag == "joint":
+                el.set("name", pre + el.get("name"))
+                for sub in el:
+                    if sub.tag in ("parent", "child"):
+                        sub.set("link", pre + sub.get("link"))
+                robot.append(el)
+            elif tag == "transmission":
+                el.set("name", pre + el.get("name"))
+                for sub in el:
+                    if sub.tag in ("joint", "actuator"):
+                        sub.set("name", pre + sub.get("name"))
+                robot.append(el)
+            elif tag == "frame":
+                fr[el.get("name")] = (pre + el.get("link"), _frame_pose(el))
+        frames.append(fr)
+    # The 'base' connector becomes the root link's frame via a fixed joint from a link named 'base'.
+    ET.SubElement(robot, "link", {"name": "base"})
+    base_link, X_L_base = frames[0][spec.modules[0].connector("in").name]
+    j = ET.SubElement(robot, "joint", {"name": "base_to_m0", "type": "fixed"})
+    ET.SubElement(j, "parent", {"link": "base"})
+    ET.SubElement(j, "child", {"link": base_link})
+    ET.SubElement(j, "origin", _origin_attrs(X_L_base.inverse()))
+    for c in spec.connections:
+        p_link, X_P_out = frames[c.parent][c.parent_connector]
+        c_link, X_C_in = frames[c.child][c.child_connector]
+        j = ET.SubElement(robot, "joint", {"name": f"m{c.parent}_to_m{c.child}", "type": "fixed"})
+        ET.SubElement(j, "parent", {"link": p_link})
+        ET.SubElement(j, "child", {"link": c_link})
+        ET.SubElement(j, "origin", _origin_attrs(X_P_out @ X_C_in.inverse()))
+    tcp_link, X_L_tcp = frames[-1][spec.modules[-1].tcp]
+    ET.SubElement(robot, "link", {"name": "tcp"})
+    j = ET.SubElement(robot, "joint", {"name": "tcp_joint", "type": "fixed"})
+    ET.SubElement(j, "parent", {"link": tcp_link})
+    ET.SubElement(j, "child", {"link": "tcp"})
+    ET.SubElement(j, "origin", _origin_attrs(X_L_tcp))
+    ET.indent(robot)
+    text = '<?xml version="1.0"?>\n<!-- Exported by drake_bpo (drake-bpo robot --urdf). -->\n' + ET.tostring(robot, encoding="unicode") + "\n"
+    if path is not None:
+        Path(path).write_text(text)
+    return text

@@ -1,0 +1,301 @@
+"""The task solver: the cost of one base pose.
+
+The stages follow the study's filter order (its Figure 2); each rejects early with its reason:
+
+=====================  =========================================================================
+``base``               the base pose lies inside the task's basePlacement box
+``reach``              every goal within the arm's reach (sphere and wrist tests, < 0.1 ms), and
+                       the pedestal (the first module) clear of obstacles
+``ik``                 pose-only IK per goal (``drake_bpo.ik``)
+``collision_free_ik``  IK solutions clear of obstacles and self by the margin, static torque ok
+``motion``             collision-free tour through the goals without RRT (``drake_bpo.motion``)
+``timing``             time-optimal rest-to-rest timing (``drake_bpo.timing``) and the sampled cycle
+=====================  =========================================================================
+
+The cost J is the cycle time [s] of the closed tour (last goal → goal 0 → … → last goal, a dwell at
+each goal); a failure at any stage costs ``failure_cost``. The solver never raises for a base pose: a
+failing Drake solve is a failed stage.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from drake_bpo.ik import GoalIK, IKOptions
+from drake_bpo.motion import MotionOptions, MotionPlanner
+from drake_bpo.robot import Reach, Robot, RobotSpec, robot_spec
+from drake_bpo.scene import Scene, SceneOptions
+from drake_bpo.task import Task
+
+STAGES = ("base", "reach", "ik", "collision_free_ik", "motion", "timing")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of the task solver.
+
+    Attributes:
+        failure_cost: cost [s] of a base pose that fails any stage (the study: 20 s on simple, 50 s elsewhere).
+        dwell: rest [s] at each goal (the published solution: ~0.1 s).
+        timeout: CPU seconds [s] for one evaluation (the study: 10 s, 30 s on edge tasks).
+        scene: collision-checker settings (padding [m] and edge step [rad]) used while planning.
+        ik, motion: stage settings.
+    """
+
+    failure_cost: float = 20.0
+    dwell: float = 0.1
+    timeout: float = 10.0
+    scene: SceneOptions = field(default_factory=lambda: SceneOptions(edge_step_size=0.02, env_padding=0.005,
+                                                                     self_padding=0.005))
+    ik: IKOptions = field(default_factory=IKOptions)
+    motion: MotionOptions = field(default_factory=MotionOptions)
+
+
+@dataclass
+class Trajectory:
+    """The sampled cycle: t [s] (N,), q [rad], dq [rad/s], ddq [rad/s²] (N, n), goal2time [s]."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    goal2time: dict[str, float]
+
+
+@dataclass
+class Result:
+    """The outcome of one evaluation.
+
+    Attributes:
+        success: every stage passed.
+        cost: cycle time J [s] on success, else the failure cost.
+        stage: the last stage reached: the failing one, or 'done'.
+        reason: why that stage failed ('' on success).
+        X_WB: the evaluated base pose (world frame).
+        stage_times: CPU seconds [s] spent per stage.
+        ik_solutions: per goal (task order), the IK configurations found [rad].
+        configurations: per goal, the configuration the tour uses [rad].
+        trajectory: the sampled cycle on success.
+        motion_methods: how many segments each method produced ('straight', 'kto', 'via', ...).
+    """
+
+    success: bool
+    cost: float
+    stage: str
+    reason: str
+    X_WB: RigidTransform
+    stage_times: dict[str, float] = field(default_factory=dict)
+    ik_solutions: list[list[np.ndarray]] = field(default_factory=list)
+    configurations: list[np.ndarray] = field(default_factory=list)
+    trajectory: Trajectory | None = None
+    motion_methods: dict[str, int] = field(default_factory=dict)
+    cpu_time: float = 0.0
+
+    @property
+    def cycle_time(self) -> float | None:
+        return self.cost if self.success else None
+
+    def summary_dict(self) -> dict:
+        """JSON-ready summary (no trajectory)."""
+        from drake_bpo.space import rotation_to_rotvec
+
+        return {
+            "success": self.success, "cost_s": self.cost, "stage": self.stage, "reason": self.reason,
+            "base_xyz_m": self.X_WB.translation().tolist(),
+            "base_rotvec_rad": rotation_to_rotvec(self.X_WB.rotation()).tolist(),
+            "stage_cpu_s": {k: round(v, 6) for k, v in self.stage_times.items()},
+            "cpu_s": round(self.cpu_time, 6),
+            "ik_solutions_per_goal": [len(s) for s in self.ik_solutions],
+            "motion_methods": self.motion_methods,
+        }
+
+    def report(self) -> str:
+        d = self.summary_dict()
+        head = (f"success: cycle time {self.cost:.3f} s" if self.success
+                else f"failed at stage '{self.stage}': {self.reason} (cost {self.cost:.1f} s)")
+        lines = [head,
+                 f"base: xyz {np.round(d['base_xyz_m'], 4).tolist()} m, rotvec {np.round(d['base_rotvec_rad'], 4).tolist()} rad",
+                 "stage CPU times: " + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in self.stage_times.items())]
+        if self.ik_solutions:
+            lines.append(f"IK solutions per goal: {d['ik_solutions_per_goal']}")
+        if self.motion_methods:
+            lines.append("motion: " + ", ".join(f"{k} {v}" for k, v in self.motion_methods.items()))
+        return "\n".join(lines)
+
+    def to_solution(self, solver: "TaskSolver"):
+        """The CoBRA solution of a successful result."""
+        from drake_bpo.solution import Solution
+
+        if not self.success or self.trajectory is None:
+            raise ValueError(f"only a successful result has a solution, but this one failed at {self.stage!r}")
+        conns, base = solver.spec.cobra_connections()
+        tr = self.trajectory
+        return Solution(task_id=solver.task.id, X_WB=self.X_WB, module_set=solver.spec.module_set.name,
+                        module_order=tuple(solver.spec.order), module_connection=conns, base_connection=base,
+                        t=tr.t, q=tr.q, dq=tr.dq, ddq=tr.ddq, goal2time=dict(tr.goal2time), cost=self.cost,
+                        notes="found by drake_bpo")
+
+
+_REACH_CACHE: dict[tuple, Reach] = {}
+
+
+def reach_of(spec: RobotSpec) -> Reach:
+    """The reach of a robot (computed once per process and module order)."""
+    key = (str(spec.module_set.path), spec.order)
+    if key not in _REACH_CACHE:
+        _REACH_CACHE[key] = Robot(spec).reach
+    return _REACH_CACHE[key]
+
+
+class TaskSolver:
+    """Evaluates base poses of one task; builds the scene once.
+
+    Args:
+        task: the task (goals must be of type ``reach``; others raise UnsupportedError here).
+        spec: the robot; default the study's module order.
+        options: stage settings.
+        seed: seed of the solver's own random numbers (IK restarts, via samples) when ``evaluate`` is
+            called without an ``rng``.
+    """
+
+    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None,
+                 seed: int = 0):
+        task.require_supported()
+        self.task = task
+        self.spec = spec or robot_spec()
+        self.options = options or SolverOptions()
+        self.scene = Scene(task, self.spec, self.options.scene)
+        self.ik = GoalIK(self.scene, self.options.ik)
+        self.motion = MotionPlanner(self.scene, self.options.motion)
+        self.reach = reach_of(self.spec)
+        self.goals = list(task.ordered_goals())
+        self.rng = np.random.default_rng(seed)
+        self.torque = "tau" in task.joint_limits
+        self._base_bodies = {b.index() for b in self.scene.robot.bodies_per_module[0]}
+
+    # ---- cheap filters -------------------------------------------------------------------------------
+    def reachable(self, X_WB: RigidTransform) -> str:
+        """'' if every goal passes the reach tests from X_WB, else the reason."""
+        X_BW = X_WB.inverse()
+        for g in self.goals:
+            X_BG = X_BW @ g.X_WG
+            if not self.reach.can_reach(X_BG.translation(), X_BG.rotation().matrix()):
+                return f"goal {g.id} out of reach ({np.linalg.norm(X_BG.translation() - self.reach.center):.3f} m from the shoulder)"
+        return ""
+
+    def pedestal_free(self, X_WB: RigidTransform) -> bool:
+        """True when the first module (which no joint moves) is clear of obstacles."""
+        q_full = self.scene.full_q(X_WB, np.zeros(self.scene.num_joints))
+        clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
+        d, robot = clearance.distances(), clearance.robot_indices()
+        return not any(d[k] < 0 and robot[k] in self._base_bodies for k in range(len(d)))
+
+    # ---- the pipeline --------------------------------------------------------------------------------
+    def evaluate(self, X_WB: RigidTransform, rng: np.random.Generator | None = None) -> Result:
+        """The cost of base pose X_WB (world frame); see the module doc for the stages."""
+        rng = rng if rng is not None else self.rng
+        opt = self.options
+        t_start = time.process_time()
+        deadline = t_start + opt.timeout
+        times: dict[str, float] = {}
+        res = Result(False, opt.failure_cost, "base", "", X_WB, times)
+
+        def done(stage: str, reason: str = "") -> Result:
+            res.stage, res.reason = stage, reason
+            res.cpu_time = time.process_time() - t_start
+            return res
+
+        t0 = time.process_time()
+        if not self.task.base.contains(X_WB):
+            times["base"] = time.process_time() - t0
+            return done("base", "base pose outside the basePlacement box")
+        times["base"] = time.process_time() - t0
+        t0 = time.process_time()
+        why = self.reachable(X_WB)
+        if not why and self.task.obstacles and not self.pedestal_free(X_WB):
+            why = "the robot's base collides with an obstacle"
+        times["reach"] = time.process_time() - t0
+        if why:
+            return done("reach", why)
+
+        t0 = time.process_time()
+        times["ik"] = times["collision_free_ik"] = 0.0
+        solutions: list[list[np.ndarray]] = []
+        for i, g in enumerate(self.goals):
+            r = self.ik.solve_goal(i, X_WB, rng, deadline)
+            times["ik"] += r.pose_seconds
+            times["collision_free_ik"] += r.clearance_seconds
+            solutions.append(r.solutions)
+            if not r.solutions:
+                res.ik_solutions = solutions
+                return done("ik" if not r.pose_found else "collision_free_ik", f"goal {g.id}: {r.reason}")
+        # The collision checks of candidate answers count as collision-free IK; the rest is pose IK.
+        ik_total = time.process_time() - t0
+        times["collision_free_ik"] = max(ik_total - times["ik"], 0.0)
+        res.ik_solutions = solutions
+
+        t0 = time.process_time()
+        try:
+            plan = self.motion.plan(X_WB, solutions, rng, deadline)
+        except RuntimeError as e:  # a Drake failure inside a repair is a failed stage
+            times["motion"] = time.process_time() - t0
+            return done("motion", f"motion planning failed: {e}")
+        times["motion"] = time.process_time() - t0
+        res.motion_methods = plan.repairs
+        if not plan.success:
+            return done("motion", plan.reason)
+        res.configurations = plan.configurations
+
+        t0 = time.process_time()
+        cycle = self._time(X_WB, plan)
+        times["timing"] = time.process_time() - t0
+        if cycle is None:
+            return done("timing", "time-optimal timing failed")
+        res.trajectory = Trajectory(cycle.t, cycle.q, cycle.dq, cycle.ddq, dict(cycle.goal2time))
+        res.success, res.cost = True, float(cycle.duration)
+        return done("done")
+
+    def _time_smooth(self, X_WB: RigidTransform, path):
+        """Toppra on a smooth path. Toppra enforces the limits at its grid points only, so between them
+        a curved path can exceed them by a few percent: time against slightly scaled limits and keep the
+        first timing whose samples (every 5 ms) respect the true ones."""
+        from dataclasses import replace
+
+        from drake_bpo.timing import time_path
+
+        lim = self.scene.limits
+        for f in (0.97, 0.9, 0.75):
+            scaled = replace(lim, v_max=f * lim.v_max, a_max=f * lim.a_max, tau_max=f * lim.tau_max)
+            seg = time_path(self.scene, X_WB, path, torque=self.torque, limits=scaled)
+            if seg is None:
+                return None
+            _, dq, ddq = seg.sample(np.linspace(0.0, seg.duration, max(int(seg.duration / 0.005), 2)))
+            if np.all(np.abs(dq) <= lim.v_max) and np.all(np.abs(ddq) <= lim.a_max):
+                return seg
+        return None
+
+    def _time(self, X_WB: RigidTransform, plan):
+        from drake_bpo.timing import ChainSegment, sample_cycle, time_segment
+
+        segments = []
+        for pieces in plan.segments:
+            parts = []
+            for p in pieces:
+                if p.path is None:
+                    seg = time_segment(self.scene, X_WB, p.q_start, p.q_end, torque=self.torque)
+                else:
+                    seg = self._time_smooth(X_WB, p.path)
+                if seg is None:
+                    return None
+                parts.append(seg)
+            segments.append(ChainSegment.of(parts))
+        try:
+            return sample_cycle(segments, [g.id for g in self.goals], dwell=self.options.dwell,
+                                time_step=self.task.time_step, align_to_step=True)
+        except ValueError:
+            return None

@@ -1,0 +1,222 @@
+"""The independent validator: re-checks a CoBRA solution from scratch.
+
+It shares nothing with the solver but the task reader, the robot assembly and Drake: it builds a fresh
+scene with the robot welded at the solution's base pose and checks, sample by sample,
+
+- the base pose lies inside the task's basePlacement box;
+- the module order is a valid robot of the bundled module set;
+- the trajectory is well formed: the task's time step is respected, the robot starts and ends at rest;
+- every goal is reached within its tolerance and at rest at its ``goal2time`` (in order, when the task
+  asks for it; every goal when it asks for all);
+- joint positions, velocities and accelerations stay within the robot's limits everywhere, and joint
+  torques (inverse dynamics, incl. gravity) too when the task has a ``tau`` joint constraint;
+- q, dq and ddq agree with each other (trapezoidal finite differences at the time step, with a bound
+  that follows from the acceleration limits), so a jump between samples cannot hide;
+- no collision at any sample, nor on the straight joint-space motion between consecutive samples;
+- the reported cost equals the trajectory's duration (cost function ``cyc``).
+
+Units: m, rad, rad/s, rad/s², N·m, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_bpo.errors import DrakeBpoError
+from drake_bpo.solution import Solution
+from drake_bpo.task import Task
+
+#: relative slack on velocity/acceleration/torque limits and absolute slacks per quantity
+REL = 1e-6
+Q_ABS = 1e-9  # rad
+V_ABS = 1e-6  # rad/s
+A_ABS = 1e-5  # rad/s²
+REST = 1e-4  # rad/s: "at rest"
+TIME_ABS = 1e-6  # s
+
+
+@dataclass
+class ValidationReport:
+    """What the validator found: ``valid`` and, otherwise, one reason per failed check (each starting
+    with a short tag such as ``collision:`` or ``limit dq:``)."""
+
+    valid: bool = True
+    reasons: list[str] = field(default_factory=list)
+    checked: dict[str, int] = field(default_factory=dict)
+
+    def fail(self, reason: str) -> None:
+        self.valid = False
+        if reason not in self.reasons:
+            self.reasons.append(reason)
+
+    def text(self) -> str:
+        checks = ", ".join(f"{k} {v}" for k, v in self.checked.items())
+        if self.valid:
+            return f"valid ({checks})"
+        return "invalid:\n" + "\n".join(f"  - {r}" for r in self.reasons) + (f"\n  ({checks})" if checks else "")
+
+
+def _first_index(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_reasons_per_check: int = 3) -> ValidationReport:
+    """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution."""
+    from drake_bpo.robot import robot_spec
+    from drake_bpo.scene import Scene, SceneOptions
+
+    rep = ValidationReport()
+    if solution.task_id != task.id:
+        rep.fail(f"task: the solution is for {solution.task_id!r}, the task is {task.id!r}")
+    X_WB = solution.X_WB
+    if not task.base.contains(X_WB):
+        rep.fail(f"base: base position {np.round(X_WB.translation(), 4).tolist()} m lies outside the basePlacement box")
+    try:
+        spec = robot_spec(solution.module_order, source="moduleOrder")
+    except DrakeBpoError as e:
+        rep.fail(f"robot: {e}")
+        return rep
+    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step), fixed_base=X_WB)
+    lim = scene.limits
+    t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
+    n = scene.num_joints
+    if q.ndim != 2 or q.shape[1] != n or dq.shape != q.shape or ddq.shape != q.shape or len(t) != len(q):
+        rep.fail(f"trajectory: expected {len(t)} samples of {n} joints in q, dq, ddq, got {q.shape}, {dq.shape}, {ddq.shape}")
+        return rep
+    if len(t) < 2:
+        rep.fail("trajectory: fewer than two samples")
+        return rep
+    h = np.diff(t)
+    if np.any(h <= 0):
+        rep.fail(f"trajectory: time not strictly increasing at sample {_first_index(h <= 0) + 1}")
+        return rep
+    if np.any(h > task.time_step + TIME_ABS):
+        k = _first_index(h > task.time_step + TIME_ABS)
+        rep.fail(f"trajectory: step {h[k]:.4f} s between samples {k} and {k + 1} exceeds the task's time step {task.time_step} s")
+    for name, k in (("start", 0), ("end", -1)):
+        if np.abs(dq[k]).max() > REST:
+            rep.fail(f"rest: the robot is not at rest at the {name} (|dq| = {np.abs(dq[k]).max():.3g} rad/s)")
+    rep.checked["samples"] = len(t)
+
+    _check_limits(rep, t, q, dq, ddq, lim)
+    _check_consistency(rep, t, q, dq, ddq, lim)
+    _check_goals(rep, task, scene, solution, t, q, dq)
+    if "tau" in task.joint_limits:
+        _check_torque(rep, scene, t, q, dq, ddq)
+    _check_collisions(rep, scene, t, q, max_reasons_per_check)
+    duration = float(t[-1] - t[0])
+    if solution.cost_function == "cyc" and abs(solution.cost - duration) > max(1e-6, 1e-6 * duration):
+        rep.fail(f"cost: reported cost {solution.cost:.4f} s differs from the trajectory's duration {duration:.4f} s")
+    return rep
+
+
+def _check_limits(rep, t, q, dq, ddq, lim) -> None:
+    for name, arr, lo, hi in (("q", q, lim.q_lower - Q_ABS, lim.q_upper + Q_ABS),
+                              ("dq", dq, -lim.v_max * (1 + REL) - V_ABS, lim.v_max * (1 + REL) + V_ABS),
+                              ("ddq", ddq, -lim.a_max * (1 + REL) - A_ABS, lim.a_max * (1 + REL) + A_ABS)):
+        bad = (arr < lo) | (arr > hi)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            rep.fail(f"limit {name}: joint J{j + 1} = {arr[k, j]:.5g} at t = {t[k]:.3f} s is outside "
+                     f"[{lo[j]:.5g}, {hi[j]:.5g}]")
+
+
+def _check_consistency(rep, t, q, dq, ddq, lim) -> None:
+    """Between samples, any motion with |ddq| ≤ a satisfies |q[k+1] - q[k] - h (dq[k] + dq[k+1]) / 2|
+    ≤ h² a / 4 (trapezoidal rule) and |dq[k+1] - dq[k]| ≤ h a. Larger gaps mean samples that do not
+    belong to one motion within the limits (a jump); the bounds used here are twice and 1.001 times
+    those."""
+    h = np.diff(t)[:, None]
+    a = lim.a_max[None, :]
+    err_q = np.abs(np.diff(q, axis=0) - h * 0.5 * (dq[1:] + dq[:-1]))
+    bound_q = 0.5 * h * h * a + 1e-6
+    if (err_q > bound_q).any():
+        k, j = np.argwhere(err_q > bound_q)[0]
+        rep.fail(f"consistency: q of J{j + 1} changes by {q[k + 1, j] - q[k, j]:.5g} rad between t = {t[k]:.3f} "
+                 f"and {t[k + 1]:.3f} s, but dq integrates to {h[k, 0] * 0.5 * (dq[k, j] + dq[k + 1, j]):.5g} rad")
+    err_v = np.abs(np.diff(dq, axis=0))
+    bound_v = 1.001 * h * a + 1e-6
+    if (err_v > bound_v).any():
+        k, j = np.argwhere(err_v > bound_v)[0]
+        rep.fail(f"consistency: dq of J{j + 1} changes by {dq[k + 1, j] - dq[k, j]:.5g} rad/s between t = {t[k]:.3f} "
+                 f"and {t[k + 1]:.3f} s, more than the acceleration limit allows")
+    rep.checked["intervals"] = len(t) - 1
+
+
+def _sample_at(t: np.ndarray, time: float) -> int | None:
+    k = int(np.argmin(np.abs(t - time)))
+    return k if abs(t[k] - time) <= TIME_ABS else None
+
+
+def _check_goals(rep, task, scene, solution, t, q, dq) -> None:
+    goals = task.ordered_goals()
+    missing = [g.id for g in goals if g.id not in solution.goal2time]
+    if (task.all_goals or task.goal_order) and missing:
+        rep.fail(f"goal: goals {missing} have no entry in goal2time")
+    unknown = [k for k in solution.goal2time if k not in {g.id for g in goals}]
+    if unknown:
+        rep.fail(f"goal: goal2time names goals {unknown} that the task does not have")
+    times = []
+    for g in goals:
+        if g.id not in solution.goal2time:
+            continue
+        tg = float(solution.goal2time[g.id])
+        k = _sample_at(t, tg)
+        if k is None:
+            rep.fail(f"goal {g.id}: goal2time {tg:.4f} s is not a sample time of the trajectory")
+            continue
+        X_WT = scene.tcp_pose(None, q[k])
+        if not g.contains(X_WT):
+            errs = g.tolerance.errors(g.X_WG, X_WT)
+            shown = ", ".join(f"{name} {val:.4g}" for name, val in errs.items())
+            rep.fail(f"goal {g.id}: not reached at t = {tg:.3f} s ({shown})")
+        if np.abs(dq[k]).max() > REST:
+            rep.fail(f"goal {g.id}: not at rest at t = {tg:.3f} s (|dq| = {np.abs(dq[k]).max():.3g} rad/s)")
+        times.append(tg)
+    if task.goal_order and times != sorted(times):
+        rep.fail(f"goal: goals are not reached in the required order {list(task.goal_order)}")
+    rep.checked["goals"] = len(times)
+
+
+def _check_torque(rep, scene, t, q, dq, ddq) -> None:
+    """Inverse dynamics torque (M ddq + C dq - tau_g) on every sample within the actuator limits."""
+    from pydrake.multibody.tree import MultibodyForces
+
+    plant = scene.plant
+    pc = scene.plant_context()
+    forces = MultibodyForces(plant)
+    tau_max = scene.limits.tau_max
+    for k in range(len(t)):
+        plant.SetPositions(pc, scene.full_q(None, q[k]))
+        v = np.zeros(plant.num_velocities())
+        a = np.zeros(plant.num_velocities())
+        v[scene.arm_v_index], a[scene.arm_v_index] = dq[k], ddq[k]
+        plant.SetVelocities(pc, v)
+        forces.SetZero()
+        plant.CalcForceElementsContribution(pc, forces)
+        tau = plant.CalcInverseDynamics(pc, a, forces)[scene.arm_v_index]
+        over = np.abs(tau) > tau_max * (1 + REL) + 1e-6
+        if over.any():
+            j = int(np.flatnonzero(over)[0])
+            rep.fail(f"limit tau: joint J{j + 1} needs {tau[j]:.4g} N·m at t = {t[k]:.3f} s, limit {tau_max[j]:.4g} N·m")
+            return
+
+
+def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
+    checker = scene.checker
+    full = [scene.full_q(None, qk) for qk in q]
+    free = checker.CheckConfigsCollisionFree(full)
+    bad = [k for k, f in enumerate(free) if not f]
+    for k in bad[:max_reasons]:
+        rep.fail(f"collision: the robot collides at t = {t[k]:.3f} s")
+    edges = 0
+    for k in range(len(full) - 1):
+        if not free[k] or not free[k + 1]:
+            continue
+        edges += 1
+        if not checker.CheckEdgeCollisionFree(full[k], full[k + 1]):
+            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s collides")
+            break
+    rep.checked["edges"] = edges
