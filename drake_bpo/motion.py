@@ -12,8 +12,9 @@ last goal) is collision-free and as fast as possible:
    point); (d) two via configurations. Every optimized segment is re-checked densely before it is
    accepted (MEASURED.md: 18 of 85 KTO "successes" collided between its clearance samples).
 
-A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (cubic splines through
-densely sampled KTO output), each timed rest-to-rest by ``drake_bpo.timing``.
+A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
+timed rest-to-rest by ``drake_bpo.timing``. Combinations are ranked by the exact synchronized
+straight-line time, which is what a combination costs when its straight edges are free.
 
 Units: rad, s. Configurations are arm joint vectors q (J1..Jn).
 """
@@ -65,11 +66,11 @@ class MotionOptions:
 @dataclass
 class Piece:
     """One rest-to-rest piece of motion: a straight line (``path`` None) or a smooth path q(s),
-    s ∈ [0, 1], as a PiecewisePolynomial in arm joint space [rad]."""
+    s ∈ [0, 1], as a pydrake trajectory (a B-spline) in arm joint space [rad]."""
 
     q_start: np.ndarray
     q_end: np.ndarray
-    path: PiecewisePolynomial | None = None
+    path: object | None = None
     method: str = "straight"
 
 
@@ -249,10 +250,10 @@ class MotionPlanner:
                         return v1, v2
         return None
 
-    def optimize(self, X_WB, waypoints: list[np.ndarray]) -> PiecewisePolynomial | None:
+    def optimize(self, X_WB, waypoints: list[np.ndarray]):
         """KTO from qa to qb (first and last waypoint), warm-started from the waypoint polyline, with
         velocity/acceleration bounds, a duration cost and clearance constraints; re-checked densely.
-        Returns the path q(s), s ∈ [0, 1], or None."""
+        Returns the path q(s), s ∈ [0, 1], as a BsplineTrajectory over the arm joints, or None."""
         from pydrake.planning import KinematicTrajectoryOptimization
         from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
         from pydrake.solvers import SnoptSolver
@@ -282,8 +283,8 @@ class MotionPlanner:
         kto.AddDurationConstraint(0.5 * lb_time, max(4.0 * lb_time, 1.0))
         kto.AddPathPositionConstraint(full[0], full[0], 0.0)
         kto.AddPathPositionConstraint(full[-1], full[-1], 1.0)
-        kto.AddPathVelocityConstraint(np.zeros(nq), np.zeros(nq), 0.0)
-        kto.AddPathVelocityConstraint(np.zeros(nq), np.zeros(nq), 1.0)
+        # No zero path-velocity at the ends: Toppra makes the motion rest-to-rest through ṡ, and a path
+        # whose dq/ds vanishes at an end point is degenerate for it.
         context = scene.diagram.CreateDefaultContext()
         pc = scene.plant_context(context)
         collision = MinimumDistanceLowerBoundConstraint(plant, opt.margin, pc, None, 0.05)
@@ -292,9 +293,8 @@ class MotionPlanner:
         # Warm start: the polyline through the waypoints, as control points.
         s_way = np.linspace(0.0, 1.0, len(full))
         guess_pp = PiecewisePolynomial.FirstOrderHold(s_way, np.array(full).T)
-        ctrl = np.array([guess_pp.value(s).ravel() for s in np.linspace(0.0, 1.0, opt.kto_control_points)]).T
-        guess = BsplineTrajectory(kto.basis(), list(ctrl.T.reshape(opt.kto_control_points, nq, 1)))
-        kto.SetInitialGuess(BsplineTrajectory(guess.basis(), [c.reshape(nq, 1) for c in ctrl.T]))
+        ctrl0 = [guess_pp.value(s).reshape(nq, 1) for s in np.linspace(0.0, 1.0, opt.kto_control_points)]
+        kto.SetInitialGuess(BsplineTrajectory(kto.basis(), ctrl0))
         prog.SetInitialGuess(kto.duration(), max(lb_time, 0.1))
         solver = SnoptSolver()
         prog.SetSolverOption(solver.solver_id(), "Major iterations limit", 200)
@@ -304,13 +304,16 @@ class MotionPlanner:
             return None
         if not result.is_success():
             return None
-        traj = kto.ReconstructTrajectory(result)
-        T = traj.end_time() - traj.start_time()
+        # The path q(s), s in [0, 1]: KTO's own B-spline (C2, so Toppra sees its true curvature),
+        # restricted to the arm's joints.
+        ctrl = np.asarray(result.GetSolution(kto.control_points()))
+        path = BsplineTrajectory(kto.basis(), [ctrl[scene.arm_q_index, k].reshape(-1, 1)
+                                               for k in range(ctrl.shape[1])])
         ss = np.linspace(0.0, 1.0, opt.dense_samples)
-        Q = np.array([traj.value(traj.start_time() + s * T).ravel() for s in ss])
-        arm = Q[:, scene.arm_q_index]
-        arm[0], arm[-1] = qa, qb
+        arm = np.array([path.value(s).ravel() for s in ss])
+        if np.abs(arm[0] - qa).max() > 1e-6 or np.abs(arm[-1] - qb).max() > 1e-6:
+            return None
         for k in range(len(arm) - 1):
             if not scene.edge_free(X_WB, arm[k], arm[k + 1]):
                 return None
-        return PiecewisePolynomial.CubicShapePreserving(ss, arm.T, zero_end_point_derivatives=False)
+        return path

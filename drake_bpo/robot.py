@@ -259,7 +259,8 @@ class Robot:
 
     @cached_property
     def reach(self) -> "Reach":
-        return compute_reach(self)
+        """The arm's reach (computed once per module order and module files, then read from the cache)."""
+        return cached_reach(self)
 
     def summary(self) -> str:
         lim, r = self.limits, self.reach
@@ -310,7 +311,7 @@ class Reach:
     tcp_from_base: float
     p_TW: np.ndarray | None = None
 
-    def can_reach(self, p_BG: np.ndarray, R_BG: np.ndarray | None = None, slack: float = 1e-3) -> bool:
+    def can_reach(self, p_BG: np.ndarray, R_BG: np.ndarray | None = None, slack: float = 5e-3) -> bool:
         """Necessary condition for the TCP to reach position p_BG [m] (with orientation R_BG, which
         makes the wrist test available) from the base frame B."""
         if np.linalg.norm(p_BG - self.center) > self.tcp_from_center + slack:
@@ -364,6 +365,30 @@ def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
         from_base = max(from_base, -res.fun)
     wrist_reach = best(wrist) if p_TW is not None else best(tcp)
     return Reach(center, best(tcp), wrist_reach, float(from_base), p_TW)
+
+
+REACH_VERSION = "reach-1"
+
+
+def cached_reach(robot: Robot) -> Reach:
+    """:func:`compute_reach`, cached on disk (``drake_bpo.cache``) by a hash of the module files and order."""
+    import hashlib
+
+    from drake_bpo import cache
+
+    h = hashlib.sha256(REACH_VERSION.encode())
+    for m in robot.spec.modules:
+        h.update(m.id.encode() + b"\0" + m.file.read_bytes())
+    key = h.hexdigest()[:32]
+    hit = cache.read_json("reach", key)
+    if hit is not None:
+        p_TW = np.array(hit["p_TW"]) if hit.get("p_TW") is not None else None
+        return Reach(np.array(hit["center"]), hit["tcp_from_center"], hit["wrist_from_center"], hit["tcp_from_base"], p_TW)
+    r = compute_reach(robot)
+    cache.write_json("reach", key, {"center": r.center.tolist(), "tcp_from_center": r.tcp_from_center,
+                                    "wrist_from_center": r.wrist_from_center, "tcp_from_base": r.tcp_from_base,
+                                    "p_TW": None if r.p_TW is None else r.p_TW.tolist()})
+    return r
 
 
 def wrist_point(robot: Robot) -> np.ndarray | None:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from pydrake.common import Parallelism
 from pydrake.geometry import Box, Convex, Cylinder, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, SpatialInertia, UnitInertia)
@@ -124,12 +125,19 @@ class Scene:
     @cached_property
     def checker(self) -> SceneGraphCollisionChecker:
         """The collision checker over the whole q_full (the base joints never move along an edge)."""
+        import logging
+
         instances = [self.base_instance, *self.robot.instances]
+        logger = logging.getLogger("drake")
+        level = logger.level
+        logger.setLevel(logging.WARNING)  # the checker announces its context pool at INFO level
         checker = SceneGraphCollisionChecker(
             model=self.diagram, robot_model_instances=instances,
             edge_step_size=self.options.edge_step_size,
             env_collision_padding=self.options.env_padding,
-            self_collision_padding=self.options.self_padding)
+            self_collision_padding=self.options.self_padding,
+            implicit_context_parallelism=Parallelism(1))  # one worker = one core; no thread pool
+        logger.setLevel(level)
         self._filter_adjacent_modules(checker)
         return checker
 

@@ -196,12 +196,19 @@ class TaskSolver:
         return not any(d[k] < 0 and robot[k] in self._base_bodies for k in range(len(d)))
 
     # ---- the pipeline --------------------------------------------------------------------------------
-    def evaluate(self, X_WB: RigidTransform, rng: np.random.Generator | None = None) -> Result:
-        """The cost of base pose X_WB (world frame); see the module doc for the stages."""
+    def evaluate(self, X_WB: RigidTransform, rng: np.random.Generator | None = None,
+                 deadline: float | None = None) -> Result:
+        """The cost of base pose X_WB (world frame); see the module doc for the stages.
+
+        Args:
+            rng: random numbers for IK restarts and via samples (default: the solver's own).
+            deadline: absolute ``time.process_time()`` [s] after which the stages give up (an
+                optimizer's budget); the solver's own ``timeout`` applies too.
+        """
         rng = rng if rng is not None else self.rng
         opt = self.options
         t_start = time.process_time()
-        deadline = t_start + opt.timeout
+        deadline = min(t_start + opt.timeout, deadline if deadline is not None else math.inf)
         times: dict[str, float] = {}
         res = Result(False, opt.failure_cost, "base", "", X_WB, times)
 
@@ -262,14 +269,14 @@ class TaskSolver:
 
     def _time_smooth(self, X_WB: RigidTransform, path):
         """Toppra on a smooth path. Toppra enforces the limits at its grid points only, so between them
-        a curved path can exceed them by a few percent: time against slightly scaled limits and keep the
+        a curved path can exceed them slightly: time against slightly scaled limits and keep the
         first timing whose samples (every 5 ms) respect the true ones."""
         from dataclasses import replace
 
         from drake_bpo.timing import time_path
 
         lim = self.scene.limits
-        for f in (0.97, 0.9, 0.75):
+        for f in (0.995, 0.97, 0.9):
             scaled = replace(lim, v_max=f * lim.v_max, a_max=f * lim.a_max, tau_max=f * lim.tau_max)
             seg = time_path(self.scene, X_WB, path, torque=self.torque, limits=scaled)
             if seg is None:

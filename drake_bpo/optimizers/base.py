@@ -1,0 +1,203 @@
+"""The optimizer interface: ask/tell over a parameter space, a CPU-time budget, a trace of evaluations.
+
+Contract (documented once here; implementations document only what differs):
+
+- An optimizer is built with a :class:`~drake_bpo.space.Space`, a seed and its hyperparameters (and, for
+  optimizers that need the scene, the task solver). All its randomness comes from
+  ``numpy.random.default_rng(seed)``: given the seed, a rerun proposes the same candidates.
+- ``ask()`` returns the next parameter vector to score (inside the space's bounds). ``tell(params, cost)``
+  reports its cost J [s] (the failure cost on failure). ``done`` becomes True when the optimizer has
+  nothing more to propose (the dummy after one candidate); otherwise it proposes forever.
+- The budget is the process CPU time (``time.process_time``) and covers everything: the optimizer's
+  own work, every solver call, path planning and timing. :func:`run` stops when it is spent, or when the
+  caller's ``stop`` says so, and returns the best so far (anytime).
+- Every evaluation becomes one row of the trace (see :data:`TRACE_COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+
+from drake_bpo.space import Space
+
+TRACE_COLUMNS = ("eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost")
+
+
+class Optimizer:
+    """Base class of the base-pose optimizers (see the module doc for the contract)."""
+
+    name: ClassVar[str] = "abstract"
+    #: hyperparameters and their defaults (the study's tuned values where it has them)
+    defaults: ClassVar[dict[str, Any]] = {}
+    #: True when the optimizer needs the task solver (and its scene) besides ask/tell
+    needs_solver: ClassVar[bool] = False
+
+    def __init__(self, space: Space, seed: int = 0, solver=None, **params: Any):
+        unknown = sorted(set(params) - set(self.defaults))
+        if unknown:
+            raise ValueError(f"{self.name}: unknown hyperparameters {unknown}; known: {sorted(self.defaults)}")
+        self.space = space
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.params = {**self.defaults, **params}
+        self.solver = solver
+        self.done = False
+        self.best_params: np.ndarray | None = None
+        self.best_cost = math.inf
+
+    def ask(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def tell(self, params: np.ndarray, cost: float) -> None:
+        """Record the cost of ``params``; subclasses extend :meth:`_tell` and call this first."""
+        params = np.asarray(params, float)
+        if not np.isfinite(cost):
+            raise ValueError(f"{self.name}: cost must be finite, but got {cost=}")
+        if cost < self.best_cost:
+            self.best_cost, self.best_params = float(cost), params.copy()
+        self._tell(params, float(cost))
+
+    def _tell(self, params: np.ndarray, cost: float) -> None:
+        pass
+
+
+_REGISTRY: dict[str, type[Optimizer]] = {}
+
+
+def register(cls: type[Optimizer]) -> type[Optimizer]:
+    """Class decorator: make an optimizer available by its ``name``; duplicate names are an error."""
+    if cls.name in _REGISTRY:
+        raise ValueError(f"an optimizer named {cls.name!r} is already registered ({_REGISTRY[cls.name].__name__})")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def optimizer_names() -> list[str]:
+    _load_all()
+    return sorted(_REGISTRY)
+
+
+def optimizer_class(name: str) -> type[Optimizer]:
+    _load_all()
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown optimizer {name!r}; choose one of {sorted(_REGISTRY)}")
+    return _REGISTRY[name]
+
+
+def make_optimizer(name: str, space: Space, seed: int = 0, solver=None, **params: Any) -> Optimizer:
+    """Build a registered optimizer by name."""
+    cls = optimizer_class(name)
+    if cls.needs_solver and solver is None:
+        raise ValueError(f"optimizer {name!r} needs the task solver")
+    return cls(space, seed, solver=solver, **params)
+
+
+#: the modules that hold the bundled optimizers (each registers itself on import)
+BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd")
+
+
+def _load_all() -> None:
+    import importlib
+
+    for module in BUNDLED:
+        importlib.import_module(f"drake_bpo.optimizers.{module}")
+
+
+@dataclass
+class Budget:
+    """A CPU-time budget [s] of this process, started at construction (``time.process_time``)."""
+
+    seconds: float
+    start: float = field(default_factory=time.process_time)
+
+    def __post_init__(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"a budget must be positive, but got {self.seconds=}")
+
+    @property
+    def deadline(self) -> float:
+        return self.start + self.seconds
+
+    def used(self) -> float:
+        return time.process_time() - self.start
+
+    def remaining(self) -> float:
+        return self.deadline - time.process_time()
+
+    def exhausted(self) -> bool:
+        return self.remaining() <= 0.0
+
+
+@dataclass
+class RunResult:
+    """What one optimizer run found: the best evaluation (``best`` is the solver's Result, or None when
+    no evaluation happened), and the trace (a list of dict rows, :data:`TRACE_COLUMNS`)."""
+
+    optimizer: str
+    space: str
+    seed: int
+    best: Any
+    best_params: np.ndarray | None
+    trace: list[dict] = field(default_factory=list)
+    cpu_time: float = 0.0
+    stopped: str = "budget"
+
+    @property
+    def success(self) -> bool:
+        return bool(self.best is not None and self.best.success)
+
+    @property
+    def best_cost(self) -> float:
+        return float(self.best.cost) if self.best is not None else math.inf
+
+    def first_success_cpu(self) -> float | None:
+        for row in self.trace:
+            if row["success"]:
+                return row["cpu_time"]
+        return None
+
+    def trace_frame(self):
+        import pandas as pd
+
+        rows = [{**r, "params": " ".join(f"{v:.6g}" for v in r["params"])} for r in self.trace]
+        return pd.DataFrame(rows, columns=list(TRACE_COLUMNS))
+
+
+def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict], None] | None = None,
+        stop: Callable[[], bool] | None = None, max_evals: int | None = None) -> RunResult:
+    """The loop that joins an optimizer to the task solver: ask, evaluate, tell, record.
+
+    Stops when the budget is spent, ``stop()`` returns True, the optimizer is done, or after
+    ``max_evals``; a KeyboardInterrupt also stops it and the best so far is returned."""
+    space = optimizer.space
+    res = RunResult(optimizer.name, space.name, optimizer.seed, None, None)
+    wall0 = time.perf_counter()
+    try:
+        while not budget.exhausted() and not optimizer.done and not (stop and stop()):
+            if max_evals is not None and len(res.trace) >= max_evals:
+                res.stopped = "max_evals"
+                break
+            params = space.clip(optimizer.ask())
+            if budget.exhausted():  # the optimizer's own work may have spent the rest
+                break
+            result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
+            optimizer.tell(params, result.cost)
+            if res.best is None or result.cost < res.best.cost or (result.success and not res.best.success):
+                res.best, res.best_params = result, params.copy()
+            row = {"eval": len(res.trace), "cpu_time": budget.used(), "wall_time": time.perf_counter() - wall0,
+                   "cost": float(result.cost), "success": bool(result.success), "stage": result.stage,
+                   "reason": result.reason, "params": params.tolist(), "best_cost": float(res.best.cost)}
+            res.trace.append(row)
+            if on_eval:
+                on_eval(row)
+        else:
+            res.stopped = "done" if optimizer.done else ("stop" if stop and stop() else "budget")
+    except KeyboardInterrupt:
+        res.stopped = "interrupted"
+    res.cpu_time = budget.used()
+    return res

@@ -1,0 +1,20 @@
+"""Dummy: the task's nominal base pose, scored once."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_bpo.optimizers.base import Optimizer, register
+
+
+@register
+class Dummy(Optimizer):
+    """Proposes the nominal base pose of the task once, then is done."""
+
+    name = "dummy"
+
+    def ask(self) -> np.ndarray:
+        return self.space.nominal()
+
+    def _tell(self, params: np.ndarray, cost: float) -> None:
+        self.done = True

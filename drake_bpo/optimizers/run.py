@@ -1,0 +1,163 @@
+"""One optimizer run on one task, as ``drake-bpo solve`` does it: solver, space, optimizer, budget,
+trace written as it grows, the best solution written and validated at the end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from drake_bpo.errors import InputError
+
+
+def load_params(path: Path | None, optimizer: str) -> dict[str, Any]:
+    """Hyperparameters from a YAML file: either a flat mapping, or one keyed by optimizer name (as
+    ``drake-bpo tune`` writes it: ``{optimizer: ga, params: {...}}`` also works)."""
+    if path is None:
+        return {}
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        raise InputError(path, "", f"malformed YAML: {e}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise InputError(path, "", f"expected a mapping of hyperparameters, got {type(data).__name__}")
+    if "params" in data and isinstance(data["params"], dict):
+        if data.get("optimizer", optimizer) != optimizer:
+            raise InputError(path, "optimizer", f"the file holds parameters for {data['optimizer']!r}, not {optimizer!r}")
+        return dict(data["params"])
+    if optimizer in data and isinstance(data[optimizer], dict):
+        return dict(data[optimizer])
+    return dict(data)
+
+
+class TraceWriter:
+    """Appends trace rows to a CSV file as they come (so a killed run keeps what it did)."""
+
+    def __init__(self, path: Path):
+        from drake_bpo.optimizers.base import TRACE_COLUMNS
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(path, "w", newline="")
+        self._writer = csv.DictWriter(self._fh, fieldnames=list(TRACE_COLUMNS))
+        self._writer.writeheader()
+
+    def __call__(self, row: dict) -> None:
+        self._writer.writerow({**row, "params": " ".join(f"{v:.9g}" for v in row["params"])})
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
+               params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None):
+    """Run one optimizer on one task; returns (RunResult, TaskSolver)."""
+    from drake_bpo.optimizers.base import Budget, make_optimizer, run
+    from drake_bpo.solver import SolverOptions, TaskSolver
+    from drake_bpo.space import make_space
+
+    budget = Budget(budget_s)  # the budget covers building the scene too
+    if solver is None:
+        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost), seed=seed)
+    space = make_space(space_name, task)
+    opt = make_optimizer(optimizer, space, seed=seed, solver=solver, **(params or {}))
+    callbacks = []
+    writer = TraceWriter(trace_path) if trace_path else None
+    if writer:
+        callbacks.append(writer)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(budget_s, 1), unit="s CPU", desc=f"{optimizer}/{space_name}",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s CPU [{elapsed}<{remaining}] {postfix}")
+
+        def tick(row: dict) -> None:
+            bar.n = min(round(row["cpu_time"], 1), bar.total)
+            best = row["best_cost"]
+            bar.set_postfix_str(f"evals {row['eval'] + 1}, best {best:.2f} s" + ("" if best < failure_cost else " (no success yet)"))
+
+        callbacks.append(tick)
+    try:
+        result = run(opt, solver, budget, on_eval=lambda row: [cb(row) for cb in callbacks])
+    finally:
+        if writer:
+            writer.close()
+        if bar is not None:
+            bar.close()
+        close = getattr(opt, "close", None)
+        if close:
+            close()
+    return result, solver
+
+
+def solve_cli(args) -> int:
+    """``drake-bpo solve``: see ``drake-bpo solve --help``."""
+    from drake_bpo.optimizers.base import optimizer_names
+    from drake_bpo.solution import write_solution
+    from drake_bpo.task import load_task
+    from drake_bpo.validate import validate
+
+    names = optimizer_names()
+    if args.optimizer not in names:
+        print(f"drake-bpo solve: error: unknown optimizer {args.optimizer!r}; choose one of {names}", file=sys.stderr)
+        return 2
+    if not args.budget > 0:
+        print(f"drake-bpo solve: error: --budget must be positive, got {args.budget}", file=sys.stderr)
+        return 2
+    if args.task is None:
+        from drake_bpo.generate import example_task_path
+
+        args.task = example_task_path()
+    task = load_task(args.task)
+    task.require_supported()
+    params = load_params(args.params, args.optimizer)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    progress = (not args.no_progress) and sys.stderr.isatty()
+    print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
+          f"budget {args.budget:g} s CPU, seed {args.seed}")
+    result, solver = solve_task(task, args.optimizer, args.space, args.budget, args.seed,
+                                failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
+                                progress=progress)
+    summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
+                               "space": args.space, "seed": args.seed, "budget_s": args.budget,
+                               "params": params, "evaluations": len(result.trace), "stopped": result.stopped,
+                               "cpu_s": result.cpu_time, "success": result.success}
+    if result.stopped == "interrupted":
+        print("interrupted: keeping the best so far")
+    if not result.success:
+        (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+        stale = out / "solution.json"
+        if stale.exists():
+            stale.unlink()
+        print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
+              f"trace in {out / 'trace.csv'}", file=sys.stderr)
+        return 1
+    best = result.best
+    first = next(r for r in result.trace if r["success"])
+    best_row = min(result.trace, key=lambda r: r["cost"])
+    solution = best.to_solution(solver)
+    solution = replace(solution, computation_time=result.cpu_time,
+                       notes=f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU")
+    write_solution(solution, out / "solution.json")
+    report = validate(task, solution)
+    summary.update({"best_cost_s": best.cost, "best_eval": best_row["eval"], "best_cpu_s": best_row["cpu_time"],
+                    "first_success_cpu_s": first["cpu_time"], "base_params": best_row["params"],
+                    "valid": report.valid, "invalid_reasons": report.reasons})
+    (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+    xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
+    print(f"best cycle time {best.cost:.3f} s, found at evaluation {best_row['eval'] + 1} of {len(result.trace)} "
+          f"after {best_row['cpu_time']:.1f} s CPU; base at ({xyz}) m")
+    print(f"first success after {first['cpu_time']:.2f} s CPU; validator: {'valid' if report.valid else 'INVALID'}")
+    print(f"wrote {out / 'solution.json'}, {out / 'trace.csv'}, {out / 'run.json'}")
+    return 0 if report.valid else 1

@@ -1,0 +1,175 @@
+"""SGD: Adam (Kingma & Ba 2015, Alg. 1) on the base parameters over IK solutions.
+
+Each candidate comes from one local descent, started at a uniformly random base:
+
+1. inner loop: for each goal, at most ``local_ik_iter`` damped-least-squares IK steps from the goal's
+   current configuration toward the goal pose, with the base at the current parameters;
+2. the pose distance δ = (‖Δp‖ + (0.5/π)·θ) / (1 + 0.5/π) between each reached TCP pose and its goal
+   (Δp in m, θ the rotation angle in rad: 5 mm weigh as much as 1.8°), summed over goals, and its
+   gradient with respect to the base parameters through Drake's AutoDiffXd;
+3. one Adam step on the parameters (clipped into the space after every step).
+
+The descent stops when every goal's IK is within its tolerance, or after ``local_opt_steps`` Adam steps;
+its parameters are the candidate that ``ask`` returns and the task solver scores. The next ``ask``
+restarts from a new random base.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from drake_bpo.optimizers.base import Optimizer, register
+
+W_ROT = 0.5 / math.pi  # m per rad in δ
+
+
+def pose_distance(X_WT: RigidTransform, X_WG: RigidTransform) -> float:
+    """δ between two poses: (‖Δp‖ + (0.5/π) θ) / (1 + 0.5/π), Δp in m, θ in rad."""
+    dp = np.linalg.norm(X_WT.translation() - X_WG.translation())
+    theta = (X_WG.rotation().inverse() @ X_WT.rotation()).ToAngleAxis().angle()
+    return float((dp + W_ROT * theta) / (1.0 + W_ROT))
+
+
+def _ad_sqrt(x):
+    from pydrake.math import sqrt
+
+    return sqrt(x)
+
+
+def _skew(v):
+    return np.array([[0 * v[0], -v[2], v[1]], [v[2], 0 * v[0], -v[0]], [-v[1], v[0], 0 * v[0]]], dtype=object)
+
+
+def _rotvec_matrix_ad(r) -> np.ndarray:
+    """Rodrigues' formula on AutoDiffXd scalars: exp([r]×)."""
+    from pydrake.math import cos, sin
+
+    theta2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    K = _skew(r)
+    eye = np.eye(3).astype(object) + 0 * r[0]
+    if ExtractValue(np.array([theta2]))[0, 0] < 1e-12:
+        return eye + K + 0.5 * (K @ K)
+    theta = _ad_sqrt(theta2)
+    return eye + (sin(theta) / theta) * K + ((1 - cos(theta)) / theta2) * (K @ K)
+
+
+def delta_and_gradient(space, params: np.ndarray, X_BT: RigidTransform, X_WG: RigidTransform) -> tuple[float, np.ndarray]:
+    """δ(X_WB(params) · X_BT, X_WG) and its gradient with respect to the base parameters (AutoDiffXd).
+
+    X_BT is the TCP pose in the base frame at the current joint configuration (held fixed)."""
+    from pydrake.math import atan2
+
+    p = InitializeAutoDiff(np.asarray(params, float)).ravel()
+    R_nom = space.X_W_nominal.rotation().matrix()
+    R_WB = R_nom.astype(object) + 0 * p[0]
+    if space.name == "xyz_rotvec":
+        R_WB = R_nom @ _rotvec_matrix_ad(p[3:6])
+    p_WB = p[:3]
+    R_BT, p_BT = X_BT.rotation().matrix(), X_BT.translation()
+    p_WT = p_WB + R_WB @ p_BT
+    R_WT = R_WB @ R_BT
+    dp = p_WT - X_WG.translation()
+    dist = _ad_sqrt(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2] + 1e-16)
+    R_err = X_WG.rotation().matrix().T @ R_WT
+    cos_t = (R_err[0, 0] + R_err[1, 1] + R_err[2, 2] - 1) * 0.5
+    ax = np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]], dtype=object) * 0.5
+    sin_t = _ad_sqrt(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2] + 1e-16)
+    theta = atan2(sin_t, cos_t)
+    delta = (dist + W_ROT * theta) / (1.0 + W_ROT)
+    d = np.array([delta], dtype=object)
+    return float(ExtractValue(d)[0, 0]), ExtractGradient(d)[0]
+
+
+@register
+class AdamSGD(Optimizer):
+    """Adam over IK solutions (see the module doc). Hyperparameters: ``lr`` α, ``beta1`` β1,
+    ``beta2`` β2, ``eps``, ``local_ik_iter`` (IK steps per goal per Adam step), ``local_opt_steps``
+    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad]."""
+
+    name = "sgd"
+    needs_solver = True
+    defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
+                "local_opt_steps": 44, "damping": 0.05}
+
+    def __init__(self, space, seed=0, solver=None, **params):
+        super().__init__(space, seed, solver, **params)
+        p = self.params
+        for key in ("lr", "eps", "damping"):
+            if not p[key] > 0:
+                raise ValueError(f"sgd: {key} must be positive, but got {p[key]!r}")
+        for key in ("beta1", "beta2"):
+            if not 0 <= p[key] < 1:
+                raise ValueError(f"sgd: {key} must lie in [0, 1), but got {p[key]!r}")
+        for key in ("local_ik_iter", "local_opt_steps"):
+            if int(p[key]) < 1:
+                raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
+        self.scene = solver.scene if solver is not None else None
+        self.goals = list(solver.goals) if solver is not None else []
+        self._ctx = self.scene.diagram.CreateDefaultContext() if self.scene is not None else None
+        self.descents = 0
+        self.converged = 0
+
+    # ---- IK inner loop -------------------------------------------------------------------------------
+    def _tcp(self, X_WB: RigidTransform, q: np.ndarray):
+        scene = self.scene
+        pc = scene.set_configuration(X_WB, q, self._ctx)
+        return pc, scene.robot.tcp_frame.CalcPoseInWorld(pc)
+
+    def ik_steps(self, X_WB: RigidTransform, goal, q: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
+        """Damped-least-squares IK steps toward goal.X_WG; returns (q, within tolerance)."""
+        scene, plant = self.scene, self.scene.plant
+        lim = scene.limits
+        lam2 = self.params["damping"] ** 2
+        tol = goal.tolerance
+        for _ in range(int(steps)):
+            pc, X_WT = self._tcp(X_WB, q)
+            if tol.contains(goal.X_WG, X_WT):
+                return q, True
+            R_err = goal.X_WG.rotation() @ X_WT.rotation().inverse()
+            aa = R_err.ToAngleAxis()
+            e = np.concatenate([aa.axis() * aa.angle(), goal.X_WG.translation() - X_WT.translation()])
+            J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, scene.robot.tcp_frame, np.zeros(3),
+                                                  plant.world_frame(), plant.world_frame())[:, scene.arm_v_index]
+            dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
+            q = np.clip(q + dq, lim.q_lower, lim.q_upper)
+        _, X_WT = self._tcp(X_WB, q)
+        return q, bool(tol.contains(goal.X_WG, X_WT))
+
+    # ---- ask/tell ------------------------------------------------------------------------------------
+    def ask(self) -> np.ndarray:
+        p = self.params
+        space = self.space
+        x = space.sample(self.rng)
+        lim = self.scene.limits
+        lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
+        qs = [self.rng.uniform(lo, hi) for _ in self.goals]
+        m = np.zeros(space.dim)
+        v = np.zeros(space.dim)
+        b1, b2, lr, eps = p["beta1"], p["beta2"], p["lr"], p["eps"]
+        self.descents += 1
+        for t in range(1, int(p["local_opt_steps"]) + 1):
+            X_WB = space.to_pose(x)
+            grad = np.zeros(space.dim)
+            all_ok = True
+            for i, goal in enumerate(self.goals):
+                qs[i], ok = self.ik_steps(X_WB, goal, qs[i], p["local_ik_iter"])
+                all_ok &= ok
+                if not ok:
+                    pc = self.scene.set_configuration(X_WB, qs[i], self._ctx)
+                    X_BT = self.scene.robot.tcp_frame.CalcPose(pc, self.scene.robot.base_frame)
+                    _, g = delta_and_gradient(space, x, X_BT, goal.X_WG)
+                    grad += g
+            if all_ok:
+                self.converged += 1
+                break
+            m = b1 * m + (1 - b1) * grad
+            v = b2 * v + (1 - b2) * grad * grad
+            m_hat = m / (1 - b1 ** t)
+            v_hat = v / (1 - b2 ** t)
+            x = space.clip(x - lr * m_hat / (np.sqrt(v_hat) + eps))
+        return x
