@@ -419,7 +419,7 @@ def wrist_point(robot: Robot) -> np.ndarray | None:
 
 def _origin_attrs(X: RigidTransform) -> dict[str, str]:
     rpy = RollPitchYaw(X.rotation()).vector()
-    return {"xyz": " ".join(f"{v:.9g}" for v in X.translation()), "rpy": " ".join(f"{v:.9g}" for v in rpy)}
+    return {"xyz": " ".join(f"{v:.17g}" for v in X.translation()), "rpy": " ".join(f"{v:.17g}" for v in rpy)}
 
 
 def _frame_pose(el: ET.Element) -> RigidTransform:
@@ -434,8 +434,8 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
 
     Welds become fixed joints; connector frames are folded into the fixed joints' origins. The
     acceleration limit stays as the ``drake:acceleration`` attribute, which other tools ignore."""
+    ET.register_namespace("drake", "http://drake.mit.edu")
     robot = ET.Element("robot", {"name": name or f"{spec.module_set.name}_" + "_".join(spec.order)})
-    robot.set("xmlns:drake", "http://drake.mit.edu")
     frames: list[dict[str, tuple[str, RigidTransform]]] = []  # per module: frame name -> (link, X_LF)
     for i, m in enumerate(spec.modules):
         root = ET.fromstring(m.file.read_text())

@@ -193,13 +193,17 @@ class Scene:
         ``edge_step_size`` rad)."""
         return bool(self.checker.CheckEdgeCollisionFree(self.full_q(X_WB, q_a), self.full_q(X_WB, q_b)))
 
-    def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None,
-                     influence: float = 0.1) -> float:
-        """Smallest signed distance [m] over all non-filtered robot–obstacle and robot–robot pairs,
-        capped at ``influence``."""
-        q_full = self.full_q(X_WB, q)
-        clearance = self.checker.CalcRobotClearance(q_full, influence)
+    def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
+                     which: str = "all") -> float:
+        """Smallest signed distance [m] (less the checker's padding) over the non-filtered pairs,
+        capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot)."""
+        from pydrake.planning import RobotCollisionType
+
+        clearance = self.checker.CalcRobotClearance(self.full_q(X_WB, q), influence)
         d = clearance.distances()
+        if which != "all":
+            wanted = RobotCollisionType.kEnvironmentCollision if which == "env" else RobotCollisionType.kSelfCollision
+            d = d[[t == wanted for t in clearance.collision_types()]] if d.size else d
         return float(d.min()) if d.size else influence
 
     def gravity_torque(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> np.ndarray:

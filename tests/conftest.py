@@ -1,0 +1,44 @@
+"""Shared fixtures: paths to the reference data and small helpers. Everything is real: real task
+files, real Drake scenes, real solvers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BPO24 = ROOT.parent / "shared" / "bpo24"
+SIMPLE = BPO24 / "tasks" / "Whitman2020" / "with_torque" / "variable_base_xyz_any_rot" / "3g_3o"
+
+
+def bpo24_available() -> bool:
+    return SIMPLE.is_dir()
+
+
+needs_bpo24 = pytest.mark.skipif(not bpo24_available(), reason="../shared/bpo24 is not next to the project")
+
+
+def box_task_dict(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]],
+                  goals: list[list[list[float]]] | None = None, base_box: float = 1.0) -> dict:
+    """A minimal CoBRA task: boxes given as (centre, full size) [m], goals as 4x4 poses."""
+    def pose(p):
+        return [[1.0, 0.0, 0.0, p[0]], [0.0, 1.0, 0.0, p[1]], [0.0, 0.0, 1.0, p[2]], [0.0, 0.0, 0.0, 1.0]]
+
+    goals = goals or [pose((0.8, 0.0, 0.5))]
+    return {
+        "header": {"ID": "test/box_task", "version": "2022", "taskName": "box task", "tags": [], "date": "2026-12-12",
+                   "timeStepSize": 0.01, "gravity": [0.0, 0.0, -9.81], "author": ["tests"], "email": [""],
+                   "affiliation": [""]},
+        "constraints": [{"type": "joint", "parts": ["q", "tau"]}, {"type": "collisionFree"},
+                        {"type": "allGoalsFulfilled"},
+                        {"type": "basePlacement", "pose": {"nominal": pose((0, 0, 0)), "toleranceProjection": ["x", "y", "z"],
+                                                           "tolerance": [[-base_box, base_box]] * 3}}],
+        "obstacles": [{"ID": f"box-{i}", "name": None,
+                       "collision": [{"type": "box", "parameters": {"x": s[0], "y": s[1], "z": s[2]}, "pose": pose(c)}]}
+                      for i, (c, s) in enumerate(boxes)],
+        "goals": [{"ID": f"goal-{i}", "type": "reach", "constraints": [],
+                   "goalPose": {"nominal": g, "toleranceProjection": ["x", "y", "z", "Theta_R"],
+                                "tolerance": [[-0.001, 0.001]] * 3 + [[0.0, 0.008726646259971549]]}}
+                  for i, g in enumerate(goals)],
+    }

@@ -1,0 +1,77 @@
+"""Scenes: obstacles from a task, the virtual base joints, collision queries against hand-computed
+distances."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from drake_bpo.robot import Robot
+from drake_bpo.scene import Scene
+from drake_bpo.task import task_from_dict
+from tests.conftest import SIMPLE, box_task_dict, needs_bpo24
+
+
+def scene_with_box(centre, size=(0.1, 0.1, 0.1)) -> Scene:
+    return Scene(task_from_dict(box_task_dict([(centre, size)])))
+
+
+def test_signed_distance_to_a_box_matches_the_hand_computed_value():
+    # Pedestal (module 105): a 0.16 m box from z = 0 to 0.10 at the base origin. A 0.1 m cube centred at
+    # x = 0.30, z = 0.05 has its near face at x = 0.25: 0.25 - 0.08 = 0.17 m from the pedestal, which is
+    # nearer than any other robot part in the candle configuration (J1's housing: 0.193 m).
+    scene = scene_with_box((0.30, 0.0, 0.05))
+    d = scene.min_distance(RigidTransform(), np.zeros(6), influence=0.5, which="env")
+    assert d == pytest.approx(0.17, abs=1e-6)
+    assert scene.collision_free(RigidTransform(), np.zeros(6))
+
+
+def test_a_box_overlapping_the_pedestal_collides():
+    scene = scene_with_box((0.12, 0.0, 0.05))
+    assert not scene.collision_free(RigidTransform(), np.zeros(6))
+
+
+def test_the_base_pose_moves_the_robot_without_rebuilding():
+    scene = scene_with_box((0.30, 0.0, 0.05))
+    # Moving the base 0.1 m toward the box closes the gap to 0.07 m; 0.2 m makes them overlap.
+    assert scene.min_distance(RigidTransform([0.1, 0, 0]), np.zeros(6), influence=0.5, which="env") == pytest.approx(0.07, abs=1e-6)
+    assert not scene.collision_free(RigidTransform([0.2, 0, 0]), np.zeros(6))
+
+
+def test_tcp_pose_composes_base_pose_and_forward_kinematics():
+    scene = scene_with_box((3.0, 0.0, 0.0))
+    robot = Robot()
+    X_WB = RigidTransform(RollPitchYaw(0.3, -0.2, 1.1), [0.4, -0.5, 0.2])
+    q = np.array([0.1, -0.7, 1.2, 0.4, -0.9, 2.0])
+    assert scene.tcp_pose(X_WB, q).IsNearlyEqualTo(X_WB @ robot.tcp_pose(q), 1e-10)
+    np.testing.assert_allclose(scene.arm_q(scene.full_q(X_WB, q)), q)
+
+
+def test_self_collision_is_checked_between_non_adjacent_modules():
+    scene = scene_with_box((3.0, 0.0, 0.0))
+    assert scene.collision_free(None, np.zeros(6))
+    # Folding the elbow fully back drives the forearm into the upper arm and shoulder.
+    q = np.array([0.0, 0.0, np.pi, 0.0, 0.0, 0.0])
+    assert not scene.collision_free(None, q)
+
+
+def test_gravity_torque_of_the_stretched_arm_is_plausible():
+    scene = scene_with_box((3.0, 0.0, 0.0))
+    tau_up = scene.gravity_torque(None, np.zeros(6))
+    np.testing.assert_allclose(tau_up, 0.0, atol=1e-9)  # the candle needs no torque
+    tau = scene.gravity_torque(None, np.array([0.0, np.pi / 2, 0.0, 0.0, 0.0, 0.0]))
+    assert 40.0 < abs(tau[1]) < scene.limits.tau_max[1]  # ~19 kg arm held out horizontally
+
+
+@needs_bpo24
+def test_a_bpo24_scene_builds_with_its_obstacles():
+    from drake_bpo.task import load_task
+
+    task = load_task(SIMPLE / "0.json")
+    scene = Scene(task)
+    inspector = scene.scene_graph.model_inspector()
+    names = [inspector.GetName(g) for g in inspector.GetAllGeometryIds()]
+    assert sum(n.startswith("obstacle_") for n in names) == 2 * len(task.obstacles)  # collision + visual
+    # The base placed inside obstacle-1 (a cube at (0.25, 0, 0.25)) collides whatever the arm does.
+    assert not scene.collision_free(RigidTransform([0.25, 0.0, 0.2]), np.zeros(6))
