@@ -105,6 +105,31 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return solve_cli(args)
 
 
+# ---- studies and views: the work lives in drake_bpo.study and drake_bpo.viz ------------------------------
+def cmd_bench(args: argparse.Namespace) -> int:
+    from drake_bpo.study.runner import bench_cli
+
+    return bench_cli(args)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from drake_bpo.study.report import report_cli
+
+    return report_cli(args)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from drake_bpo.study.tune import tune_cli
+
+    return tune_cli(args)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from drake_bpo.viz import view_cli
+
+    return view_cli(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="drake-bpo", description="Robot base-pose optimization on Drake: "
                                 "where to place a robot's base for the shortest collision-free cycle.")
@@ -147,6 +172,56 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=Path("out/solve"), help="output folder (default out/solve)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("bench", help="run a grid task x optimizer x space x seed, resumable, locally or on Ray")
+    s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB", help="task files, folders or globs")
+    s.add_argument("--optimizers", nargs="+", default=["dummy", "random", "ga", "bo", "sgd"], metavar="NAME")
+    s.add_argument("--spaces", nargs="+", default=["xyz", "xyz_rotvec"], choices=["xyz", "xyz_rotvec"])
+    s.add_argument("--seeds", default="1-5", help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
+    s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per run [s] (default 60)")
+    s.add_argument("--failure-cost", type=float, default=None,
+                   help="cost of a failed pose [s] (default: 20 on simple tasks, 50 elsewhere, as in the study)")
+    s.add_argument("--params", type=Path, default=None, help="YAML of hyperparameters (per optimizer name)")
+    s.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    s.add_argument("--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster at ADDRESS")
+    s.add_argument("--wall-limit", type=float, default=None,
+                   help="hard wall-clock limit per run [s] (default 3 x budget + 120)")
+    s.add_argument("--html", action="store_true", help="also write a static HTML view of each best solution")
+    s.add_argument("--out", type=Path, required=True, help="results folder (re-run the same command to resume)")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=cmd_bench)
+
+    s = sub.add_parser("report", help="Table 1, Figure 3 and Wilcoxon tests from a results folder")
+    s.add_argument("results", type=Path, help="a results folder written by drake-bpo bench")
+    s.add_argument("--out", type=Path, required=True, help="report folder (Markdown, CSV, PNG)")
+    s.add_argument("--paper", type=Path, default=None, help="the study's paper_results folder to compare with "
+                   "(default ../shared/bpo24/paper_results when present)")
+    s.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")
+    s.add_argument("--optimizer", required=True, choices=["ga", "bo", "sgd"])
+    s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB")
+    s.add_argument("--trials", type=int, default=20)
+    s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per task and trial [s]")
+    s.add_argument("--space", default="xyz", choices=["xyz", "xyz_rotvec"])
+    s.add_argument("--failure-cost", type=float, default=20.0)
+    s.add_argument("--storage", default=None, help="Optuna storage URL (default sqlite:///OUT/optuna.db)")
+    s.add_argument("--study-name", default=None)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--out", type=Path, default=Path("out/tune"), help="folder for the study and the best YAML")
+    s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("view", help="show a task (and a solution) in Meshcat, or write a static HTML page")
+    s.add_argument("task", type=Path)
+    s.add_argument("solution", type=Path, nargs="?", default=None)
+    s.add_argument("--base", nargs="+", type=float, default=None, metavar="V",
+                   help="show the robot at this base pose (x y z [rx ry rz]) instead of a solution's")
+    s.add_argument("--html", type=Path, default=None, help="write one self-contained HTML page and exit")
+    s.add_argument("--port", type=int, default=None, help="Meshcat port (default: Drake's choice)")
+    s.add_argument("--no-wait", action="store_true", help="do not keep serving after showing")
+    s.set_defaults(func=cmd_view)
     return p
 
 

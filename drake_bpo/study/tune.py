@@ -1,0 +1,426 @@
+"""Hyperparameter tuning with Optuna, as the study did it (``drake-bpo tune``).
+
+Protocol (``STUDY_PROTOCOL.md``, "Tuning"): TPE sampler, median pruner; a trial runs the optimizer with
+the trial's hyperparameters on every tuning task in a fixed order, one CPU-time budget per task; the
+intermediate value reported after task ``i`` is the running mean of the tasks' best costs so far; the
+objective is the mean best cost J [s] over the tasks (the cycle time, the failure cost on failure).
+We *minimize* the cost; the study maximized the reward −J, which is the same thing.
+
+Storage: an Optuna RDB URL, SQLite ``sqlite:///<out>/optuna.db`` by default. The study is created with
+``load_if_exists=True``: running the same command again, or in several processes, or on several
+machines sharing a PostgreSQL URL, adds trials to the same study. The study records its configuration
+(optimizer, space, budget, failure cost, a digest of the tasks' contents) and refuses to mix trials of
+a different configuration under the same name.
+
+After every completed trial (and at the end) the best hyperparameters so far are written to
+``<out>/best_<optimizer>.yaml`` in the format :func:`drake_bpo.optimizers.run.load_params` reads
+(``optimizer``, ``params``, plus provenance keys), so a killed tuning keeps its best so far.
+
+Nothing heavy is imported at module import: Optuna, Drake and the optimizers load on first use.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import re
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from drake_bpo.errors import DrakeBpoError
+
+TUNABLE = ("ga", "bo", "sgd")
+
+# ---- the study's search spaces ----------------------------------------------------------------------
+GA_CROSSOVER = ("single_point", "two_points")
+#: acquisition functions of the study; EIps/PIps (cost-aware, need the evaluation time) only when bo.py has them
+BO_ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge")
+BO_ACQ_FUNCS_TIMED = ("EIps", "PIps")
+BO_INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")
+BO_ASK_STRATEGIES = ("cl_min", "cl_mean", "cl_max", "default")
+BO_ACQ_OPTIMIZERS = ("sampling", "lbfgs", "auto")
+
+
+def _bo_acq_funcs() -> tuple[str, ...]:
+    """The study's acquisition functions that our BO supports (EIps/PIps only if bo.py lists them)."""
+    try:
+        from drake_bpo.optimizers import bo
+    except ImportError:
+        return BO_ACQ_FUNCS
+    supported = getattr(bo, "ACQ_FUNCS", None)
+    if supported is None:
+        return BO_ACQ_FUNCS
+    return tuple(a for a in BO_ACQ_FUNCS + BO_ACQ_FUNCS_TIMED if a in supported)
+
+
+def search_space(optimizer: str, trial) -> dict[str, Any]:
+    """Sample one hyperparameter set of ``optimizer`` from the study's search space (define-by-run).
+
+    ``trial`` is an Optuna trial (``optuna.Trial`` or ``optuna.trial.FixedTrial``). Returns the
+    optimizer's own hyperparameter names and values (what ``make_optimizer`` takes); the Optuna
+    parameter names are the same except for Adam's ``one_minus_beta1``/``one_minus_beta2``
+    (β = 1 − that, so β ∈ [0, 1 − 1e-5]). Conditional parameters are sampled only when they apply:
+    BO's ``kappa`` for LCB, ``xi`` for EI/PI(s), ``batch_size`` unless ``ask_strategy`` is default;
+    GA's ``num_parents_mating`` ≤ ``population_size`` and ``keep_parents`` ≤ ``num_parents_mating``.
+    """
+    if optimizer == "ga":
+        population_size = trial.suggest_int("population_size", 5, 50)
+        num_parents_mating = trial.suggest_int("num_parents_mating", 1, population_size)
+        return {
+            "population_size": population_size,
+            "num_parents_mating": num_parents_mating,
+            "num_generations": trial.suggest_int("num_generations", 10, 400),
+            "mutation_probability": trial.suggest_float("mutation_probability", 0.005, 0.3),
+            "crossover_type": trial.suggest_categorical("crossover_type", GA_CROSSOVER),
+            "keep_elitism": trial.suggest_int("keep_elitism", 1, 5),
+            "keep_parents": trial.suggest_int("keep_parents", -1, num_parents_mating),
+        }
+    if optimizer == "bo":
+        acq_func = trial.suggest_categorical("acq_func", _bo_acq_funcs())
+        params: dict[str, Any] = {"acq_func": acq_func}
+        if acq_func == "LCB":
+            params["kappa"] = trial.suggest_float("kappa", 1.5, 2.5)
+        if acq_func in ("EI", "PI", "EIps", "PIps"):
+            params["xi"] = trial.suggest_float("xi", 1e-4, 1e-1)
+        params["n_initial_points"] = trial.suggest_int("n_initial_points", 5, 100)
+        params["initial_point_generator"] = trial.suggest_categorical("initial_point_generator",
+                                                                      BO_INITIAL_POINT_GENERATORS)
+        params["ask_strategy"] = trial.suggest_categorical("ask_strategy", BO_ASK_STRATEGIES)
+        if params["ask_strategy"] != "default":
+            params["batch_size"] = trial.suggest_int("batch_size", 2, 50)
+        params["acq_optimizer"] = trial.suggest_categorical("acq_optimizer", BO_ACQ_OPTIMIZERS)
+        return params
+    if optimizer == "sgd":
+        return {
+            "lr": trial.suggest_float("lr", 1e-5, 1.0, log=True),
+            "beta1": 1.0 - trial.suggest_float("one_minus_beta1", 1e-5, 1.0, log=True),
+            "beta2": 1.0 - trial.suggest_float("one_minus_beta2", 1e-5, 1.0, log=True),
+            "local_ik_iter": trial.suggest_int("local_ik_iter", 1, 1000, log=True),
+            "local_opt_steps": trial.suggest_int("local_opt_steps", 1, 1000, log=True),
+        }
+    raise ValueError(f"no search space for optimizer {optimizer!r}; tunable: {list(TUNABLE)}")
+
+
+# ---- evaluating one hyperparameter set on one task ------------------------------------------------------
+@dataclass(frozen=True)
+class TaskScore:
+    """The outcome of one optimizer run on one tuning task.
+
+    Attributes:
+        cost: the run's best cost J [s] (the failure cost when nothing succeeded).
+        success: a feasible base pose was found.
+        cpu_s: CPU seconds [s] the run used.
+        evaluations: base poses evaluated.
+    """
+
+    cost: float
+    success: bool
+    cpu_s: float = 0.0
+    evaluations: int = 0
+
+
+#: an evaluation function: (task path, hyperparameters) -> TaskScore (or just the cost [s])
+Evaluate = Callable[[Path, dict], "TaskScore | float"]
+
+#: (resolved task path, failure cost) -> (Task, TaskSolver), built once per process
+_SOLVERS: dict[tuple[str, float], tuple[Any, Any]] = {}
+
+
+def task_solver(path: Path, failure_cost: float):
+    """The (Task, TaskSolver) of a task file, built once per process and reused (scenes are costly)."""
+    key = (str(Path(path).resolve()), float(failure_cost))
+    if key not in _SOLVERS:
+        from drake_bpo.solver import SolverOptions, TaskSolver
+        from drake_bpo.task import load_task
+
+        task = load_task(path)
+        task.require_supported()
+        _SOLVERS[key] = (task, TaskSolver(task, options=SolverOptions(failure_cost=failure_cost)))
+    return _SOLVERS[key]
+
+
+def clear_solver_cache() -> None:
+    """Forget the task solvers built so far (frees their scenes)."""
+    _SOLVERS.clear()
+
+
+class SolveEvaluator:
+    """The real evaluation: one ``solve_task`` run of the optimizer on a task with the given
+    hyperparameters, its budget ``budget_s`` [s] of CPU time.
+
+    The task's solver is shared across trials (see :func:`task_solver`); before each run its IK warm
+    starts are cleared and its random generator is reseeded, so every run starts from the same state
+    and trials stay independent of each other and of their order."""
+
+    def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
+        self.optimizer, self.space = optimizer, space
+        self.budget_s, self.failure_cost, self.seed = float(budget_s), float(failure_cost), int(seed)
+
+    def __call__(self, path: Path, params: dict) -> TaskScore:
+        import numpy as np
+
+        from drake_bpo.optimizers.run import solve_task
+
+        task, solver = task_solver(path, self.failure_cost)
+        solver.ik.warm.clear()
+        solver.rng = np.random.default_rng(self.seed)
+        result, _ = solve_task(task, self.optimizer, self.space, self.budget_s, self.seed,
+                               failure_cost=self.failure_cost, params=params, solver=solver)
+        if result.stopped == "interrupted":  # run() keeps the best so far on Ctrl-C; a tuning must stop
+            raise KeyboardInterrupt
+        cost = result.best_cost if result.best is not None else self.failure_cost
+        return TaskScore(float(cost), bool(result.success), float(result.cpu_time), len(result.trace))
+
+
+def _as_score(value: "TaskScore | float") -> TaskScore:
+    if isinstance(value, TaskScore):
+        return value
+    return TaskScore(float(value), True)
+
+
+# ---- tasks -----------------------------------------------------------------------------------------------
+def tasks_digest(tasks: list[Path]) -> str:
+    """A digest of the tasks' contents in order (the same on every machine, whatever the paths)."""
+    h = hashlib.sha256()
+    for p in tasks:
+        h.update(hashlib.sha256(Path(p).read_bytes()).digest())
+    return h.hexdigest()[:16]
+
+
+# ---- the study -------------------------------------------------------------------------------------------
+def default_storage(out_dir: Path) -> str:
+    """``sqlite:///<out>/optuna.db`` (absolute path)."""
+    return f"sqlite:///{(Path(out_dir).resolve() / 'optuna.db').as_posix()}"
+
+
+def default_study_name(optimizer: str, space: str, budget_s: float) -> str:
+    return f"tune_{optimizer}_{space}_{budget_s:g}s"
+
+
+def _redact(url: str) -> str:
+    """The storage URL without its password."""
+    return re.sub(r"(://[^:/@]+):[^@]*@", r"\1:***@", url)
+
+
+def _storage(url: str):
+    """An RDB storage with heartbeats, so the trials of a killed worker are marked failed (by the
+    next worker that starts a trial) instead of staying RUNNING forever."""
+    import optuna
+
+    if url.startswith("sqlite:///"):
+        Path(url[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings():  # heartbeats are "experimental" in Optuna, and stable enough for this
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(url, heartbeat_interval=60, grace_period=180)
+
+
+def best_params(study, optimizer: str) -> dict[str, Any]:
+    """The optimizer hyperparameters of the study's best trial (mapped from the Optuna parameters)."""
+    import optuna
+
+    best = study.best_trial
+    params = best.user_attrs.get("params")
+    if params is None:
+        params = search_space(optimizer, optuna.trial.FixedTrial(best.params))
+    return dict(params)
+
+
+def _plain(v: Any) -> Any:
+    """A YAML-safe plain value (numpy scalars to Python)."""
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):
+        return v.item()
+    return v
+
+
+def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | None = None) -> Path | None:
+    """Write the best trial's hyperparameters to ``path`` (atomically) as YAML that ``load_params``
+    reads: ``optimizer``, ``params``, then the study name, best value [s], trial counts and the
+    provenance given. Returns the path, or None when the study has no completed trial yet."""
+    import optuna
+    import yaml
+
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if not complete:
+        return None
+    best = study.best_trial
+    params = {k: _plain(v) for k, v in best_params(study, optimizer).items()}
+    counts = {s.name.lower(): sum(t.state == s for t in trials) for s in optuna.trial.TrialState}
+    data: dict[str, Any] = {
+        "optimizer": optimizer,
+        "params": params,
+        "study_name": study.study_name,
+        "best_value_s": float(best.value),
+        "best_trial": best.number,
+        "best_success_rate": best.user_attrs.get("success_rate"),
+        "n_trials": len(trials),
+        "n_complete": counts.get("complete", 0),
+        "n_pruned": counts.get("pruned", 0),
+        **(provenance or {}),
+        "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    header = (f"# drake_bpo tune: best {optimizer} hyperparameters of study {study.study_name!r}\n"
+              f"# objective: mean best cost [s] over {len(data.get('tasks', [])) or '?'} tasks "
+              f"(cycle time, failure cost on failure); lower is better\n"
+              f"# read with drake_bpo.optimizers.run.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(header + yaml.safe_dump(data, sort_keys=False, default_flow_style=False))
+    os.replace(tmp, path)
+    return path
+
+
+def _check_config(study, config: dict[str, Any]) -> None:
+    """Record the configuration on a new study; refuse to add trials of another configuration."""
+    old = study.user_attrs
+    if not any(k in old for k in config):
+        for k, v in config.items():
+            study.set_user_attr(k, v)
+        return
+    diff = {k: (old.get(k), v) for k, v in config.items() if old.get(k) != v}
+    if diff:
+        what = "; ".join(f"{k}: study has {a!r}, this run {b!r}" for k, (a, b) in diff.items())
+        raise DrakeBpoError(f"study {study.study_name!r} was tuned with another configuration ({what}); "
+                            "use another --study-name or --storage")
+
+
+def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, space: str = "xyz",
+         failure_cost: float = 20.0, storage: str | None = None, study_name: str | None = None, seed: int = 1,
+         out_dir: Path = Path("out/tune"), evaluate: Evaluate | None = None,
+         pruner_startup_trials: int = 5, pruner_warmup_steps: int = 1):
+    """Tune ``optimizer``'s hyperparameters on ``tasks``; returns the ``optuna.Study``.
+
+    Each trial samples hyperparameters (:func:`search_space`), runs the optimizer once on every task in
+    the given order with a CPU budget of ``budget_s`` [s] per task (seed ``seed``), reports the running
+    mean cost after each task (``step`` = task index) and is pruned by the median rule; its value is the
+    mean best cost [s]. The study is minimized.
+
+    Args:
+        trials: trials this call adds (other processes sharing the storage add their own).
+        storage: Optuna RDB URL; default ``sqlite:///<out_dir>/optuna.db``.
+        study_name: default ``tune_<optimizer>_<space>_<budget>s``.
+        seed: the TPE sampler's seed and every run's seed. A worker that joins a study that already has
+            trials seeds its sampler from (seed, trial count, pid), so parallel workers do not propose
+            the same startup trials; the first worker on a fresh study is reproducible.
+        evaluate: (task path, params) -> TaskScore or cost [s]; default :class:`SolveEvaluator` (the
+            real solve_task run). A seam for testing the tuning loop.
+        pruner_startup_trials, pruner_warmup_steps: the MedianPruner's ``n_startup_trials`` (completed
+            trials before any pruning) and ``n_warmup_steps`` (tasks before a trial can be pruned).
+
+    Side effects: ``<out_dir>/best_<optimizer>.yaml`` after every completed trial and at the end.
+    """
+    import optuna
+
+    if optimizer not in TUNABLE:
+        raise DrakeBpoError(f"cannot tune {optimizer!r}; tunable: {list(TUNABLE)}")
+    tasks = [Path(t) for t in tasks]
+    if not tasks:
+        raise DrakeBpoError("no tuning tasks")
+    if not budget_s > 0:
+        raise DrakeBpoError(f"the budget must be positive, but got {budget_s}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    url = storage or default_storage(out_dir)
+    name = study_name or default_study_name(optimizer, space, budget_s)
+    evaluate = evaluate or SolveEvaluator(optimizer, space, budget_s, failure_cost, seed)
+
+    study = optuna.create_study(storage=_storage(url), study_name=name, direction="minimize",
+                                load_if_exists=True,
+                                pruner=optuna.pruners.MedianPruner(n_startup_trials=pruner_startup_trials,
+                                                                   n_warmup_steps=pruner_warmup_steps))
+    config = {"optimizer": optimizer, "space": space, "budget_s": float(budget_s),
+              "failure_cost": float(failure_cost), "tasks_digest": tasks_digest(tasks), "n_tasks": len(tasks)}
+    _check_config(study, config)
+    existing = len(study.get_trials(deepcopy=False))
+    sampler_seed = seed
+    if existing:  # joining a study with trials: do not replay the first worker's random startup trials
+        digest = hashlib.sha256(f"{seed}/{existing}/{os.getpid()}/{time.time_ns()}".encode()).digest()
+        sampler_seed = int.from_bytes(digest[:4], "little")
+    # constant liar: parallel workers see each other's running trials as bad and spread out
+    study.sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
+
+    provenance = {"tasks": [str(t) for t in tasks], "n_tasks": len(tasks), "tasks_digest": config["tasks_digest"],
+                  "budget_s": float(budget_s), "space": space, "failure_cost": float(failure_cost),
+                  "seed": int(seed), "storage": _redact(url)}
+    yaml_path = out_dir / f"best_{optimizer}.yaml"
+
+    def objective(trial) -> float:
+        params = search_space(optimizer, trial)
+        trial.set_user_attr("params", params)
+        costs: list[float] = []
+        successes = 0
+        run_cpu = 0.0
+        evals = 0
+        cpu0 = time.process_time()
+
+        def record() -> float:
+            mean = sum(costs) / len(costs)
+            trial.set_user_attr("mean_cost", mean)
+            trial.set_user_attr("success_rate", successes / len(costs))
+            trial.set_user_attr("tasks_done", len(costs))
+            trial.set_user_attr("costs", costs)
+            trial.set_user_attr("evaluations", evals)
+            trial.set_user_attr("run_cpu_s", run_cpu)
+            trial.set_user_attr("cpu_s", time.process_time() - cpu0)
+            return mean
+
+        for i, path in enumerate(tasks):
+            score = _as_score(evaluate(path, params))
+            if not math.isfinite(score.cost):
+                score = TaskScore(float(failure_cost), False, score.cpu_s, score.evaluations)
+            costs.append(float(score.cost))
+            successes += bool(score.success)
+            run_cpu += score.cpu_s
+            evals += score.evaluations
+            mean = sum(costs) / len(costs)
+            trial.report(mean, step=i)
+            if trial.should_prune():
+                record()
+                raise optuna.TrialPruned(f"running mean {mean:.3f} s after {i + 1} tasks is worse than the median")
+        return record()
+
+    def export(study_, trial_) -> None:
+        if trial_.state == optuna.trial.TrialState.COMPLETE:
+            export_best(study_, optimizer, yaml_path, provenance)
+
+    study.optimize(objective, n_trials=int(trials), callbacks=[export], gc_after_trial=False)
+    export_best(study, optimizer, yaml_path, provenance)
+    return study
+
+
+def tune_cli(args) -> int:
+    """``drake-bpo tune``: see ``drake-bpo tune --help``."""
+    import optuna
+
+    if args.trials < 1:
+        print(f"drake-bpo tune: error: --trials must be at least 1, got {args.trials}", file=sys.stderr)
+        return 2
+    if not args.budget > 0:
+        print(f"drake-bpo tune: error: --budget must be positive, got {args.budget}", file=sys.stderr)
+        return 2
+    from drake_bpo.study.runner import expand_tasks
+
+    tasks = expand_tasks(args.tasks)  # raises InputError naming an item that matches nothing
+    print(f"tuning {args.optimizer} on {len(tasks)} tasks ({args.space}, {args.budget:g} s CPU per task, "
+          f"failure cost {args.failure_cost:g} s): {args.trials} trials")
+    study = tune(args.optimizer, tasks, trials=args.trials, budget_s=args.budget, space=args.space,
+                 failure_cost=args.failure_cost, storage=args.storage, study_name=args.study_name,
+                 seed=args.seed, out_dir=args.out)
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    print(f"study {study.study_name!r}: {len(study.trials)} trials, {len(complete)} complete")
+    if not complete:
+        print("no completed trial: nothing exported", file=sys.stderr)
+        return 1
+    best = study.best_trial
+    print(f"best value {best.value:.3f} s (mean best cost, trial {best.number}, "
+          f"success rate {best.user_attrs.get('success_rate', float('nan')):.3f})")
+    for k, v in best_params(study, args.optimizer).items():
+        print(f"  {k}: {v}")
+    print(f"wrote {Path(args.out) / f'best_{args.optimizer}.yaml'}")
+    return 0

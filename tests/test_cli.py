@@ -1,0 +1,75 @@
+"""The drake-bpo commands as a user runs them: exit codes, what they print, what they write."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drake_bpo.generate import example_task_path
+from tests.conftest import BPO24, needs_bpo24
+
+
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "drake_bpo.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_help_lists_the_commands():
+    out = cli("--help")
+    assert out.returncode == 0
+    for command in ("inspect", "robot", "evaluate", "validate", "solve", "bench", "report", "tune", "view"):
+        assert command in out.stdout
+
+
+def test_inspect_prints_a_summary_and_fails_on_a_bad_file(tmp_path):
+    good = cli("inspect", str(example_task_path()))
+    assert good.returncode == 0 and "goals: 3" in good.stdout
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"header": {')
+    out = cli("inspect", str(example_task_path()), str(bad))
+    assert out.returncode == 1
+    assert "bad.json" in out.stderr and "malformed JSON" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@needs_bpo24
+def test_every_bpo24_task_inspects():
+    files = sorted(str(p) for p in (BPO24 / "tasks").rglob("*.json"))
+    out = cli("inspect", *files)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("\ntask ") + out.stdout.startswith("task ") == len(files)
+
+
+def test_robot_prints_and_exports(tmp_path):
+    urdf = tmp_path / "robot.urdf"
+    out = cli("robot", "--urdf", str(urdf))
+    assert out.returncode == 0 and "reach" in out.stdout and urdf.is_file()
+    bad = cli("robot", "--modules", "105", "1", "GEP2010IL")
+    assert bad.returncode == 1 and "--modules[1]" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_evaluate_json_and_bad_base():
+    out = cli("evaluate", str(example_task_path()), "--base", "3", "0", "0", "--json")
+    assert out.returncode == 1  # outside the base box: a failed pose
+    assert json.loads(out.stdout)["stage"] == "base"
+    bad = cli("evaluate", str(example_task_path()), "--base", "0", "0")
+    assert bad.returncode != 0 and "--base takes 3 numbers" in bad.stderr
+
+
+def test_solve_writes_a_valid_solution_and_a_trace(tmp_path):
+    out = cli("solve", "--optimizer", "random", "--budget", "6", "--seed", "2", "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "best cycle time" in out.stdout and "validator: valid" in out.stdout
+    assert (tmp_path / "run" / "solution.json").is_file()
+    trace = (tmp_path / "run" / "trace.csv").read_text().splitlines()
+    assert trace[0].startswith("eval,cpu_time") and len(trace) > 2
+    check = cli("validate", str(example_task_path()), str(tmp_path / "run" / "solution.json"))
+    assert check.returncode == 0
+
+
+def test_solve_rejects_unknown_optimizer(tmp_path):
+    out = cli("solve", "--optimizer", "nope", "--budget", "1", "--out", str(tmp_path))
+    assert out.returncode == 2 and "unknown optimizer 'nope'" in out.stderr
