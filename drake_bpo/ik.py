@@ -40,6 +40,8 @@ class IKOptions:
 
     Attributes:
         restarts: pose-only attempts per goal (random starts after the warm starts).
+        extra_restarts: further attempts when every pose-only answer so far collided (the goal is
+            reachable but crowded: other arm postures may clear the obstacles).
         max_solutions: distinct collision-free solutions kept per goal.
         min_solutions: the clearance program runs only while fewer solutions than this were found.
         clearance_solves: at most this many clearance-program solves per goal.
@@ -51,6 +53,7 @@ class IKOptions:
     """
 
     restarts: int = 10
+    extra_restarts: int = 15
     max_solutions: int = 3
     min_solutions: int = 1
     clearance_solves: int = 3
@@ -176,7 +179,9 @@ class GoalIK:
         """('', d) when q keeps the margin (d = smallest distance, m) and the static torque limits;
         else ('clearance', d) or ('static torque over limit', d)."""
         d = self.scene.min_distance(X_WB, q, influence=self.options.margin + 0.05)
-        if d < 0.9 * self.options.margin:
+        # The checker's distances are less its padding; the margin is on the true distance.
+        padding = max(self.scene.options.env_padding, self.scene.options.self_padding)
+        if d + padding < 0.9 * self.options.margin:
             return "clearance", d
         if self.check_torque and not self.torque_ok(X_WB, q):
             return "static torque over limit", d
@@ -204,13 +209,15 @@ class GoalIK:
         def new(q: np.ndarray) -> bool:
             return not any(_angular_distance(q, s) < opt.distinct for s in res.solutions)
 
-        for k in range(len(starts) + opt.restarts):
+        k = 0
+        while k < len(starts) + opt.restarts + (opt.extra_restarts if colliding and not res.solutions else 0):
+            k += 1
             if len(res.solutions) >= opt.max_solutions:
                 break
             if time.process_time() > stop:
                 res.reason = "IK time limit"
                 break
-            q0 = starts[k] if k < len(starts) else rng.uniform(self._lo, self._hi)
+            q0 = starts[k - 1] if k - 1 < len(starts) else rng.uniform(self._lo, self._hi)
             t0 = time.process_time()
             q = pose_prog.solve(X_WB, q0)
             res.pose_seconds += time.process_time() - t0

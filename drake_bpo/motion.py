@@ -7,9 +7,11 @@ last goal) is collision-free and as fast as possible:
    for any path between two configurations under per-joint velocity/acceleration limits).
 2. Take the best-ranked combination whose straight edges are all collision-free (edge checks cached).
 3. Otherwise repair the colliding edges of the best-ranked combinations, in lower-bound order, with
-   (a) Drake's KinematicTrajectoryOptimization (KTO) from the straight line; (b) a collision-free via
-   configuration, then KTO warm-started from the via path; (c) the via path itself (stopping at the via
-   point); (d) two via configurations. Every optimized segment is re-checked densely before it is
+   (a) a collision-free via configuration, then Drake's KinematicTrajectoryOptimization (KTO)
+   warm-started from the via path; (b) the via path itself (stopping at the via point) when KTO fails;
+   (c) KTO from the straight line; (d) two via configurations. (MEASURED.md: a via point is found in
+   ~9 ms for 94% of colliding edges, and KTO from it in ~36 ms comes within ~1% of the straight-line
+   bound; KTO from the straight line succeeds less often and costs ~0.1 s.) Every optimized segment is re-checked densely before it is
    accepted (MEASURED.md: 18 of 85 KTO "successes" collided between its clearance samples).
 
 A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
@@ -53,14 +55,14 @@ class MotionOptions:
         time_limit: CPU seconds for the whole motion stage of one base pose.
     """
 
-    max_combinations: int = 4
+    max_combinations: int = 3
     kto_control_points: int = 10
     kto_clearance_samples: int = 40
     margin: float = 0.005
     dense_samples: int = 200
     via_samples: int = 200
     via_spread: float = 0.8
-    time_limit: float = 3.0
+    time_limit: float = 2.0
 
 
 @dataclass
@@ -187,16 +189,21 @@ class MotionPlanner:
 
     # ---- repairs -----------------------------------------------------------------------------------
     def repair(self, X_WB, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator, stop: float) -> list[Piece] | None:
-        """A collision-free replacement for the colliding straight segment qa → qb, or None."""
-        path = self.optimize(X_WB, [qa, qb])
-        if path is not None:
-            return [Piece(qa, qb, path, "kto")]
+        """A collision-free replacement for the colliding straight segment qa → qb, or None.
+
+        Cheapest first: a via configuration (a few ms) and KTO warm-started from the via path (tens of
+        ms, and close to the straight-line time); the via path itself when KTO fails; KTO from the
+        straight line; two via configurations."""
         via = self.find_via(X_WB, qa, qb, rng, stop)
         if via is not None:
             path = self.optimize(X_WB, [qa, via, qb])
             if path is not None:
                 return [Piece(qa, qb, path, "via+kto")]
             return [Piece(qa, via, None, "via"), Piece(via, qb)]
+        if time.process_time() < stop:
+            path = self.optimize(X_WB, [qa, qb])
+            if path is not None:
+                return [Piece(qa, qb, path, "kto")]
         vias = self.find_two_vias(X_WB, qa, qb, rng, stop)
         if vias is not None:
             v1, v2 = vias
@@ -233,21 +240,25 @@ class MotionPlanner:
         return best
 
     def find_two_vias(self, X_WB, qa, qb, rng, stop) -> tuple[np.ndarray, np.ndarray] | None:
-        """Two via configurations v1, v2: qa → v1 → v2 → qb all straight and free."""
-        from_a, to_b = [], []
+        """Two via configurations v1, v2: qa → v1 → v2 → qb all straight and free. Each new sample is
+        checked only against the samples kept so far (every pair is tested once)."""
+        from_a: list[np.ndarray] = []
+        to_b: list[np.ndarray] = []
         for v in self._sample_vias(qa, qb, rng, self.options.via_samples):
             if time.process_time() > stop:
                 return None
             if not self.scene.collision_free(X_WB, v):
                 continue
             if self.scene.edge_free(X_WB, qa, v):
+                for v2 in to_b:
+                    if self.scene.edge_free(X_WB, v, v2):
+                        return v, v2
                 from_a.append(v)
             if self.scene.edge_free(X_WB, v, qb):
+                for v1 in from_a:
+                    if v1 is not v and self.scene.edge_free(X_WB, v1, v):
+                        return v1, v
                 to_b.append(v)
-            for v1 in from_a[-1:] if from_a and from_a[-1] is v else from_a:
-                for v2 in to_b:
-                    if v1 is not v2 and self.scene.edge_free(X_WB, v1, v2):
-                        return v1, v2
         return None
 
     def optimize(self, X_WB, waypoints: list[np.ndarray]):
@@ -297,7 +308,7 @@ class MotionPlanner:
         kto.SetInitialGuess(BsplineTrajectory(kto.basis(), ctrl0))
         prog.SetInitialGuess(kto.duration(), max(lb_time, 0.1))
         solver = SnoptSolver()
-        prog.SetSolverOption(solver.solver_id(), "Major iterations limit", 200)
+        prog.SetSolverOption(solver.solver_id(), "Major iterations limit", 100)
         try:
             result = solver.Solve(prog)
         except RuntimeError:

@@ -4,33 +4,33 @@
   <link name="1_proximal">
     <inertial>
       <origin xyz="0 0 0.005" rpy="0 0 0"/>
-      <mass value="0.13"/>
-      <inertia ixx="8.23333333333e-05" iyy="8.23333333333e-05" izz="0.0001625" ixy="0" ixz="0" iyz="0"/>
+      <mass value="0.11"/>
+      <inertia ixx="4.94266666667e-05" iyy="4.94266666667e-05" izz="9.702e-05" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="1_distal">
     <inertial>
-      <origin xyz="0 0 0.055" rpy="0 0 0"/>
-      <mass value="1.17"/>
-      <inertia ixx="0.001911" iyy="0.001911" izz="0.0014625" ixy="0" ixz="0" iyz="0"/>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <mass value="0.99"/>
+      <inertia ixx="0.00110484" iyy="0.00110484" izz="0.00087318" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual name="1_distal_visual_0">
-      <origin xyz="0 0 0.055" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.01"/></geometry>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><capsule radius="0.042" length="0.006"/></geometry>
       <material name="1_distal_material"><color rgba="0.15 0.35 0.75 1"/></material>
     </visual>
     <collision name="1_distal_collision_0">
-      <origin xyz="0 0 0.055" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.01"/></geometry>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><capsule radius="0.042" length="0.006"/></geometry>
     </collision>
     <visual name="1_distal_visual_1">
-      <origin xyz="0 0 0.06" rpy="0 0 0"/>
-      <geometry><sphere radius="0.05"/></geometry>
+      <origin xyz="0 0 0.048" rpy="0 0 0"/>
+      <geometry><sphere radius="0.042"/></geometry>
       <material name="1_distal_material"><color rgba="0.15 0.35 0.75 1"/></material>
     </visual>
     <collision name="1_distal_collision_1">
-      <origin xyz="0 0 0.06" rpy="0 0 0"/>
-      <geometry><sphere radius="0.05"/></geometry>
+      <origin xyz="0 0 0.048" rpy="0 0 0"/>
+      <geometry><sphere radius="0.042"/></geometry>
     </collision>
   </link>
   <joint name="1_joint" type="revolute">
@@ -46,5 +46,5 @@
     <actuator name="1_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
   </transmission>
   <frame name="1_c_in" link="1_proximal" xyz="0 0 0" rpy="0 0 0"/>
-  <frame name="1_c_out" link="1_distal" xyz="0 0.05 0.06" rpy="1.57079632679 0 3.14159265359"/>
+  <frame name="1_c_out" link="1_distal" xyz="0 0.042 0.048" rpy="1.57079632679 0 3.14159265359"/>
 </robot>

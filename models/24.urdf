@@ -3,29 +3,29 @@
 <robot name="24" xmlns:drake="http://drake.mit.edu">
   <link name="24_body">
     <inertial>
-      <origin xyz="0 -0.03 0.31" rpy="0 0 0"/>
-      <mass value="1.9"/>
-      <inertia ixx="0.0623002083333" iyy="0.0623002083333" izz="0.00287375" ixy="0" ixz="0" iyz="0"/>
+      <origin xyz="0 -0.03 0.35" rpy="0 0 0"/>
+      <mass value="2.1"/>
+      <inertia ixx="0.087338125" iyy="0.087338125" izz="0.00317625" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual name="24_body_visual_0">
-      <origin xyz="0 0 0.31" rpy="0 0 0"/>
-      <geometry><capsule radius="0.055" length="0.51"/></geometry>
+      <origin xyz="0 0 0.35" rpy="0 0 0"/>
+      <geometry><capsule radius="0.055" length="0.59"/></geometry>
       <material name="24_body_material"><color rgba="0.85 0.85 0.88 1"/></material>
     </visual>
     <collision name="24_body_collision_0">
-      <origin xyz="0 0 0.31" rpy="0 0 0"/>
-      <geometry><capsule radius="0.055" length="0.51"/></geometry>
+      <origin xyz="0 0 0.35" rpy="0 0 0"/>
+      <geometry><capsule radius="0.055" length="0.59"/></geometry>
     </collision>
     <visual name="24_body_visual_1">
-      <origin xyz="0 -0.06 0.565" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 -0.06 0.645" rpy="1.57079632679 0 0"/>
       <geometry><capsule radius="0.055" length="0.12"/></geometry>
       <material name="24_body_material"><color rgba="0.85 0.85 0.88 1"/></material>
     </visual>
     <collision name="24_body_collision_1">
-      <origin xyz="0 -0.06 0.565" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 -0.06 0.645" rpy="1.57079632679 0 0"/>
       <geometry><capsule radius="0.055" length="0.12"/></geometry>
     </collision>
   </link>
   <frame name="24_c_in" link="24_body" xyz="0 0 0" rpy="0 0 0"/>
-  <frame name="24_c_out" link="24_body" xyz="0 -0.12 0.565" rpy="1.57079632679 0 0"/>
+  <frame name="24_c_out" link="24_body" xyz="0 -0.12 0.645" rpy="1.57079632679 0 0"/>
 </robot>

@@ -3,20 +3,20 @@
 <robot name="25" xmlns:drake="http://drake.mit.edu">
   <link name="25_body">
     <inertial>
-      <origin xyz="0 0 0.29" rpy="0 0 0"/>
-      <mass value="1.4"/>
-      <inertia ixx="0.0401216666667" iyy="0.0401216666667" izz="0.00175" ixy="0" ixz="0" iyz="0"/>
+      <origin xyz="0 0 0.32" rpy="0 0 0"/>
+      <mass value="1.5"/>
+      <inertia ixx="0.0521375" iyy="0.0521375" izz="0.001875" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual name="25_body_visual_0">
-      <origin xyz="0 0 0.29" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.48"/></geometry>
+      <origin xyz="0 0 0.32" rpy="0 0 0"/>
+      <geometry><capsule radius="0.05" length="0.54"/></geometry>
       <material name="25_body_material"><color rgba="0.85 0.85 0.88 1"/></material>
     </visual>
     <collision name="25_body_collision_0">
-      <origin xyz="0 0 0.29" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.48"/></geometry>
+      <origin xyz="0 0 0.32" rpy="0 0 0"/>
+      <geometry><capsule radius="0.05" length="0.54"/></geometry>
     </collision>
   </link>
   <frame name="25_c_in" link="25_body" xyz="0 0 0" rpy="0 0 0"/>
-  <frame name="25_c_out" link="25_body" xyz="0 0 0.58" rpy="0 0 0"/>
+  <frame name="25_c_out" link="25_body" xyz="0 0 0.64" rpy="0 0 0"/>
 </robot>

@@ -37,11 +37,11 @@ BASE_RADIUS = 0.08
 
 LARGE = dict(length=0.16, radius=0.065, mass=2.6,  # module 2: large joint module
              q_limit=2 * math.pi, velocity=2.0, acceleration=0.9, effort=180.0)
-SMALL = dict(length=0.11, radius=0.050, mass=1.3,  # module 1: small joint module
+SMALL = dict(length=0.09, radius=0.042, mass=1.1,  # module 1: small joint module
              q_limit=2 * math.pi, velocity=2.5, acceleration=1.0, effort=40.0)
 
-LINK24 = dict(length=0.62, bend=0.12, radius=0.055, mass=1.9)  # upper arm: straight, then an L bend
-LINK25 = dict(length=0.58, radius=0.050, mass=1.4)  # forearm: straight, large to small connector
+LINK24 = dict(length=0.70, bend=0.12, radius=0.055, mass=2.1)  # upper arm: straight, then an L bend
+LINK25 = dict(length=0.64, radius=0.050, mass=1.5)  # forearm: straight, large to small connector
 
 GRIPPER = dict(height=0.078, width=0.0538, depth=0.026, finger_height=0.0215, mass=0.31)  # Zimmer GEP2010IL
 

@@ -43,24 +43,25 @@ def test_default_robot_is_the_study_order(robot):
 
 def test_forward_kinematics_at_zero_is_the_hand_computed_candle(robot):
     # Hand-computed from models/make_modules.py: pedestal 0.10; each L module adds r sideways and L - r
-    # along its axis; link 24 goes up 0.565 and 0.12 back; link 25 up 0.58; TCP 0.08875 past the flange.
+    # along its axis (large: r 0.065, L 0.16; small: r 0.042, L 0.09); link 24 goes up 0.645 and 0.12
+    # back; link 25 up 0.64; the TCP lies 0.08875 past the gripper flange.
     X = robot.tcp_pose(np.zeros(6))
-    np.testing.assert_allclose(X.translation(), [0.0, -0.30375, 1.64], atol=1e-9)
+    np.testing.assert_allclose(X.translation(), [0.0, -0.27575, 1.748], atol=1e-9)
     np.testing.assert_allclose(X.rotation().matrix(), [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-9)
     np.testing.assert_allclose(robot.joint_origin(1), [0.0, 0.065, 0.195], atol=1e-9)
-    np.testing.assert_allclose(robot.joint_origin(2), [0.0, 0.04, 0.825], atol=1e-9)
+    np.testing.assert_allclose(robot.joint_origin(2), [0.0, 0.04, 0.905], atol=1e-9)
 
 
 def test_forward_kinematics_of_single_joint_motions(robot):
     # J1 turns the whole arm about the world z axis.
     q = np.zeros(6)
     q[0] = math.pi / 2
-    np.testing.assert_allclose(robot.tcp_pose(q).translation(), [0.30375, 0.0, 1.64], atol=1e-9)
-    # J2 (axis +y through (0, 0.065, 0.195)) tips the arm forward by 90°: the 1.445 m above the shoulder
-    # becomes 1.445 m along +x.
+    np.testing.assert_allclose(robot.tcp_pose(q).translation(), [0.27575, 0.0, 1.748], atol=1e-9)
+    # J2 (axis +y through (0, 0.065, 0.195)) tips the arm forward by 90°: the 1.553 m above the shoulder
+    # becomes 1.553 m along +x.
     q = np.zeros(6)
     q[1] = math.pi / 2
-    np.testing.assert_allclose(robot.tcp_pose(q).translation(), [1.445, -0.30375, 0.195], atol=1e-9)
+    np.testing.assert_allclose(robot.tcp_pose(q).translation(), [1.553, -0.27575, 0.195], atol=1e-9)
 
 
 def test_limits_come_from_the_module_urdfs(robot):
