@@ -1,0 +1,400 @@
+"""The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of a
+real task, with a cheap analytic objective standing in for the task solver (optimizers that need the
+solver itself are left to the real-scene tests); then what is specific to the GA and to BO."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from drake_bpo.optimizers.base import TRACE_COLUMNS, Budget, make_optimizer, optimizer_class, optimizer_names, run
+from drake_bpo.space import Space, make_space
+from tests.conftest import SIMPLE, needs_bpo24
+
+TASK_FILE = SIMPLE / "0.json"
+NAMES = optimizer_names()
+CHEAP = [n for n in NAMES if not optimizer_class(n).needs_solver]
+SPACES = ("xyz", "xyz_rotvec")
+
+OPTIMUM = np.array([0.35, -0.45, 0.25])  # the stand-in's hidden best base position [m]
+RADIUS = 0.5                             # success within this distance of it [m]
+FAILURE_COST = 20.0
+
+
+@dataclass
+class Outcome:
+    cost: float
+    success: bool
+    stage: str
+    reason: str
+
+
+class CheapObjective:
+    """Stand-in for the task solver: J = 8 s + the base position's distance [m] to OPTIMUM when within
+    RADIUS, else a failure at FAILURE_COST. Counts its calls."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def evaluate(self, X_WB: RigidTransform, deadline: float | None = None) -> Outcome:
+        self.calls += 1
+        d = float(np.linalg.norm(X_WB.translation() - OPTIMUM))
+        if d < RADIUS:
+            return Outcome(8.0 + d, True, "done", "")
+        return Outcome(FAILURE_COST, False, "reach", "goal out of reach")
+
+    def cost(self, space: Space, params: np.ndarray) -> float:
+        return self.evaluate(space.to_pose(params)).cost
+
+
+@pytest.fixture(scope="module")
+def spaces() -> dict[str, Space]:
+    if not TASK_FILE.is_file():
+        pytest.skip(f"{TASK_FILE} is not available")
+    from drake_bpo.task import load_task
+
+    task = load_task(TASK_FILE)
+    return {name: make_space(name, task) for name in SPACES}
+
+
+def close(opt) -> None:
+    if hasattr(opt, "close"):
+        opt.close()
+
+
+def record_asks(opt) -> list[np.ndarray]:
+    """Record what ask() returns, before run() clips it."""
+    asked: list[np.ndarray] = []
+    ask = opt.ask
+
+    def recording_ask():
+        x = ask()
+        asked.append(np.array(x, copy=True))
+        return x
+
+    opt.ask = recording_ask
+    return asked
+
+
+_RUNS: dict = {}
+
+
+def run_once(name: str, space: Space, seed: int, max_evals: int, **params):
+    """run() on the cheap objective (cached per arguments): (raw asked vectors, RunResult)."""
+    key = (name, space.name, seed, max_evals, tuple(sorted(params.items())))
+    if key not in _RUNS:
+        opt = make_optimizer(name, space, seed, **params)
+        asked = record_asks(opt)
+        res = run(opt, CheapObjective(), Budget(600.0), max_evals=max_evals)
+        close(opt)
+        _RUNS[key] = (asked, res)
+    return _RUNS[key]
+
+
+def sequence(res) -> np.ndarray:
+    return np.array([row["params"] for row in res.trace])
+
+
+# ---- the contract, for every optimizer ------------------------------------------------------------------
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+@pytest.mark.parametrize("name", CHEAP)
+def test_asks_are_inside_the_bounds(name, space_name, spaces):
+    space = spaces[space_name]
+    asked, res = run_once(name, space, 1, 40)
+    assert asked and len(asked) >= len(res.trace)
+    for x in asked:
+        assert x.shape == (space.dim,)
+        assert np.all(np.isfinite(x))
+        assert np.all(x >= space.lower) and np.all(x <= space.upper), x
+
+
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+@pytest.mark.parametrize("name", CHEAP)
+def test_same_seed_same_candidates(name, space_name, spaces):
+    space = spaces[space_name]
+    _, a = run_once(name, space, 1, 40)
+    opt = make_optimizer(name, space, 1)
+    b = run(opt, CheapObjective(), Budget(600.0), max_evals=40)
+    close(opt)
+    assert len(a.trace) == len(b.trace) == (1 if name == "dummy" else 40)
+    assert np.array_equal(sequence(a), sequence(b))
+    _, c = run_once(name, space, 2, 40)
+    if name == "dummy":
+        assert np.array_equal(sequence(a), sequence(c))
+    else:
+        assert len(c.trace) == 40 and not np.array_equal(sequence(a), sequence(c))
+
+
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+@pytest.mark.parametrize("name", CHEAP)
+def test_anytime_stops_on_budget_with_the_best_so_far(name, space_name, spaces):
+    space = spaces[space_name]
+    opt = make_optimizer(name, space, 3)
+    seen: list[dict] = []
+    budget = Budget(0.3)
+    res = run(opt, CheapObjective(), budget, on_eval=seen.append)
+    close(opt)
+    assert res.stopped in ("budget", "done")
+    assert res.stopped == "done" if name == "dummy" else True
+    assert res.cpu_time < budget.seconds + 3.0  # one optimizer step may overrun the budget
+    assert res.trace and seen == res.trace
+    costs = [row["cost"] for row in res.trace]
+    assert res.best_cost == min(costs) == opt.best_cost
+    assert np.array_equal(res.best_params, res.trace[int(np.argmin(costs))]["params"])
+    assert [row["best_cost"] for row in res.trace] == list(np.minimum.accumulate(costs))
+    cpu = [row["cpu_time"] for row in res.trace]
+    assert all(a <= b for a, b in zip(cpu, cpu[1:]))
+    for i, row in enumerate(res.trace):
+        assert tuple(row) == TRACE_COLUMNS and row["eval"] == i
+        assert row["success"] == (row["cost"] < FAILURE_COST)
+
+
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+@pytest.mark.parametrize("name", [n for n in CHEAP if n != "dummy"])
+def test_finds_a_success(name, space_name, spaces):
+    # a uniform sample succeeds with p = 6.5 %: random search fails 150 times with p ~ 4e-5
+    space = spaces[space_name]
+    evals = 45 if name == "bo" else 150  # each BO step refits a GP
+    _, res = run_once(name, space, 4, evals)
+    assert len(res.trace) == evals
+    assert res.success and res.best_cost < 8.0 + RADIUS
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_unknown_hyperparameter_is_named(name):
+    space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
+    with pytest.raises(ValueError, match="no_such_knob"):
+        optimizer_class(name)(space, 0, no_such_knob=1)
+
+
+INVALID = {
+    "ga": [("population_size", 1), ("population_size", 2.5), ("population_size", True),
+           ("num_generations", 0), ("num_parents_mating", 0), ("num_parents_mating", 26), ("keep_parents", -2), ("keep_parents", 15),
+           ("keep_elitism", -1), ("keep_elitism", 26), ("mutation_probability", 1.5),
+           ("mutation_probability", "high"), ("crossover_type", "three_points"), ("parent_selection_type", "nsga2")],
+    "bo": [("acq_func", "UCB"), ("xi", -0.1), ("xi", math.nan), ("kappa", 0), ("n_initial_points", 0),
+           ("n_initial_points", 3.5), ("initial_point_generator", "grid"), ("acq_optimizer", "adam"),
+           ("ask_strategy", "cl_median"), ("batch_size", 0)],
+}
+
+
+@pytest.mark.parametrize("name,key,value", [(n, k, v) for n, cases in INVALID.items() for k, v in cases])
+def test_invalid_hyperparameter_value(name, key, value):
+    space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
+    with pytest.raises(ValueError, match=key):
+        make_optimizer(name, space, 0, **{key: value})
+
+
+# ---- the GA -----------------------------------------------------------------------------------------------
+def box(half_width: float, dim: int = 3) -> Space:
+    name = "xyz" if dim == 3 else "xyz_rotvec"
+    return Space(name, np.full(dim, -half_width), np.full(dim, half_width), RigidTransform())
+
+
+def drive(opt, space: Space, objective=None) -> list[np.ndarray]:
+    """ask/tell until done; the asked vectors."""
+    objective = objective or CheapObjective()
+    asked = []
+    while not opt.done:
+        x = opt.ask()
+        asked.append(x)
+        opt.tell(x, objective.cost(space, x))
+        assert len(asked) < 100_000
+    return asked
+
+
+def distinct(vectors) -> int:
+    return len({tuple(x) for x in vectors})
+
+
+TINY = dict(population_size=6, num_generations=3, num_parents_mating=3, keep_parents=-1, keep_elitism=1)
+
+
+def test_ga_respects_population_and_generations():
+    space = box(1.0)
+    opt = make_optimizer("ga", space, 5, **TINY)
+    res = run(opt, CheapObjective(), Budget(60.0))
+    assert opt.done and res.stopped == "done"
+    assert opt.ga.generations_completed == 3
+    asked = sequence(res)
+    # the initial population, then at most population − elite new offspring per generation
+    assert 6 < len(asked) <= 6 + 3 * 5
+    assert distinct(asked) == len(asked)  # nothing is evaluated twice
+    with pytest.raises(RuntimeError, match="done"):
+        opt.ask()
+
+
+def test_ga_initial_population_is_uniform_in_the_bounds():
+    space = box(1.0, 6)
+    opt = make_optimizer("ga", space, 6, population_size=50)
+    first = []
+    for _ in range(50):
+        x = opt.ask()
+        first.append(x)
+        opt.tell(x, 20.0)
+    opt.close()
+    first = np.array(first)
+    assert np.array_equal(first, opt.ga.initial_population.astype(float))
+    assert np.all(np.abs(first.mean(axis=0)) < 0.35) and np.all(first.std(axis=0) > 0.4)
+
+
+def test_ga_without_mutation_only_recombines():
+    # one parent: every offspring is a copy of it, so without mutation nothing new is ever proposed;
+    # PyGAD keeps neither parents nor elites here, so it asks for the copies and the cost cache answers
+    space = box(1.0)
+    opt = make_optimizer("ga", space, 7, population_size=8, num_generations=5, num_parents_mating=1,
+                         keep_parents=0, keep_elitism=0, mutation_probability=0.0)
+    asked = drive(opt, space)
+    assert len(asked) == 8 and opt.done
+    assert opt.cache_hits == 5 * 8  # every offspring of every generation, answered without evaluation
+
+
+def test_ga_mutation_adds_unit_gaussian_noise():
+    # bounds far away (no clipping): a child of the single parent differs by N(0, 1) in every gene
+    space = box(100.0)
+    opt = make_optimizer("ga", space, 8, population_size=10, num_generations=20, num_parents_mating=1,
+                         keep_parents=0, keep_elitism=1, mutation_probability=1.0)
+    asked = np.array(drive(opt, space, objective=_Quadratic()))
+    assert len(asked) == 10 + 20 * 9 and distinct(asked) == len(asked)
+    steps = []
+    for g in range(20):
+        children = asked[10 + 9 * g: 10 + 9 * (g + 1)]
+        previous = asked[: 10 + 9 * g]
+        parent = previous[np.argmin([_Quadratic.f(x) for x in previous])]  # the elite = the one parent
+        steps.append(children - parent)
+    steps = np.concatenate(steps).ravel()
+    assert abs(steps.mean()) < 0.15 and 0.85 < steps.std() < 1.15
+
+
+def test_ga_mutation_probability_selects_genes():
+    # one generation of 200 children of the best of 200, each gene mutated with p = 0.3; PyGAD keeps
+    # neither parents nor elites here, so the unmutated copies of the parent reach the cost cache
+    space = box(100.0)
+    opt = make_optimizer("ga", space, 9, population_size=200, num_generations=1, num_parents_mating=1,
+                         keep_parents=0, keep_elitism=0, mutation_probability=0.3)
+    asked = np.array(drive(opt, space, objective=_Quadratic()))
+    parent = asked[np.argmin([_Quadratic.f(x) for x in asked[:200]])]
+    children = asked[200:]
+    assert len(children) + opt.cache_hits == 200 and opt.cache_hits > 0
+    changed = children != parent
+    assert np.all(changed.any(axis=1))
+    assert 0.22 < changed.sum() / (200 * 3) < 0.38
+
+
+def test_ga_clips_to_tiny_bounds():
+    space = box(0.01, 6)
+    opt = make_optimizer("ga", space, 10, population_size=10, num_generations=15, mutation_probability=1.0,
+                         num_parents_mating=5, keep_parents=-1, keep_elitism=2)
+    asked = np.array(drive(opt, space))
+    assert np.all(asked >= -0.01) and np.all(asked <= 0.01)
+    # N(0, 1) noise sends almost every mutated gene to a bound
+    mutated = asked[10:]
+    assert np.mean(np.abs(mutated) == 0.01) > 0.9
+
+
+def test_ga_close_ends_the_thread():
+    import gc
+    import threading
+
+    space = box(1.0)
+    before = threading.active_count()
+    opt = make_optimizer("ga", space, 11)
+    x = opt.ask()
+    opt.tell(x, 20.0)
+    opt.ask()
+    assert threading.active_count() == before + 1
+    opt.close()
+    assert threading.active_count() == before and opt.done
+    opt = make_optimizer("ga", space, 11)
+    opt.ask()
+    del opt
+    gc.collect()
+    for _ in range(100):
+        if threading.active_count() == before:
+            break
+        threading.Event().wait(0.01)
+    assert threading.active_count() == before
+
+
+def test_ga_tell_must_report_the_asked_vector():
+    space = box(1.0)
+    opt = make_optimizer("ga", space, 12)
+    with pytest.raises(ValueError, match="without"):
+        opt.tell(np.zeros(3), 20.0)
+    x = opt.ask()
+    assert np.array_equal(opt.ask(), x)  # the same request until told
+    with pytest.raises(ValueError, match="asked vector"):
+        opt.tell(x + 0.001, 20.0)
+    opt.tell(x, 20.0)
+    opt.close()
+
+
+class _Quadratic:
+    """A smooth bowl for GA mechanics tests."""
+
+    @staticmethod
+    def f(x) -> float:
+        return float(np.sum((np.asarray(x) - 1.0) ** 2))
+
+    def cost(self, space, x) -> float:
+        return self.f(x)
+
+
+# ---- BO ---------------------------------------------------------------------------------------------------
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+def test_bo_starts_with_the_hammersley_points(space_name, spaces):
+    from skopt.sampler import Hammersly
+
+    space = spaces[space_name]
+    asked, res = run_once("bo", space, 4, 45)
+    dims = [(float(lo), float(hi)) for lo, hi in zip(space.lower, space.upper)]
+    expected = np.array(Hammersly().generate(dims, 31))
+    assert np.allclose(np.array(asked[:31]), expected, rtol=0, atol=1e-12)
+
+
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+def test_bo_exploits_after_the_initial_points(space_name, spaces):
+    space = spaces[space_name]
+    _, res = run_once("bo", space, 4, 45)
+    d = np.linalg.norm(sequence(res)[:, :3] - OPTIMUM, axis=1)
+    initial, model = d[:31], d[31:]
+    # the model's proposals cluster around the successes: far closer than the space-filling start
+    assert np.median(model) < 0.5 * np.median(initial)
+    assert np.mean(model < RADIUS) > 2 * np.mean(initial < RADIUS)
+
+
+def test_bo_fixed_coordinates_stay_fixed():
+    space = Space("xyz", np.array([-1.0, 0.5, -1.0]), np.array([1.0, 0.5, 1.0]), RigidTransform())
+    opt = make_optimizer("bo", space, 0, n_initial_points=3)
+    for _ in range(5):
+        x = opt.ask()
+        assert x[1] == 0.5
+        opt.tell(x, CheapObjective().cost(space, x))
+    point = Space("xyz", np.ones(3), np.ones(3), RigidTransform())
+    opt = make_optimizer("bo", point, 0)
+    res = run(opt, CheapObjective(), Budget(10.0))
+    assert res.stopped == "done" and len(res.trace) == 1
+
+
+def test_bo_batch_strategy_fits_once_per_batch():
+    space = box(1.0)
+    opt = make_optimizer("bo", space, 0, n_initial_points=3, ask_strategy="cl_min", batch_size=2)
+    models = []
+    for _ in range(7):
+        x = opt.ask()
+        opt.tell(x, CheapObjective().cost(space, x))
+        models.append(id(opt.opt.models[-1]) if opt.opt.models else None)
+    assert len(opt.opt.Xi) == 7
+    # batches of 2: no model before the 3 initial points are told; then one fit per completed batch
+    a, b = models[3], models[5]
+    assert models == [None, None, None, a, a, b, b] and a is not None and a != b
