@@ -126,19 +126,6 @@ class _Program:
         return result.GetSolution(self.arm_vars)
 
 
-def wrap_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """The 2π-equivalent of q closest to ref, joint by joint, within [lower, upper] [rad]."""
-    out = np.array(q, float)
-    for i in range(len(out)):
-        k = np.round((ref[i] - out[i]) / TWO_PI)
-        for cand in (out[i] + k * TWO_PI, out[i] + (k - 1) * TWO_PI, out[i] + (k + 1) * TWO_PI):
-            if lower[i] <= cand <= upper[i] and abs(cand - ref[i]) < abs(out[i] - ref[i]) + 1e-12:
-                out[i] = cand
-        if not lower[i] <= out[i] <= upper[i]:
-            out[i] = q[i]
-    return out
-
-
 def _angular_distance(a: np.ndarray, b: np.ndarray) -> float:
     d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
     return float(d.max())

@@ -42,3 +42,21 @@ def box_task_dict(boxes: list[tuple[tuple[float, float, float], tuple[float, flo
                                 "tolerance": [[-0.001, 0.001]] * 3 + [[0.0, 0.008726646259971549]]}}
                   for i, g in enumerate(goals)],
     }
+
+
+def first_success(task, seed: int = 3, tries: int = 400):
+    """(solver, result): a TaskSolver on ``task`` and its first success among seeded uniform base
+    positions of the task's box; fails the test when there is none."""
+    import numpy as np
+    from pydrake.math import RigidTransform
+
+    from drake_bpo.solver import TaskSolver
+
+    solver = TaskSolver(task, seed=seed)
+    rng = np.random.default_rng(seed)
+    lo, hi = task.base.position_bounds()
+    for _ in range(tries):
+        result = solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
+        if result.success:
+            return solver, result
+    pytest.fail(f"no successful base pose among {tries} random ones on {task.id}")

@@ -17,21 +17,15 @@ from drake_bpo.solution import load_solution, write_solution
 from drake_bpo.solver import STAGES, TaskSolver
 from drake_bpo.task import load_task
 from drake_bpo.validate import validate
-from tests.conftest import BPO24, SIMPLE, needs_bpo24
+from tests.conftest import BPO24, SIMPLE, first_success, needs_bpo24
 
 
 @pytest.fixture(scope="module")
 def solved():
     """A solver on the bundled example task and its first success among seeded random base poses."""
     task = load_task(example_task_path())
-    solver = TaskSolver(task, seed=3)
-    rng = np.random.default_rng(3)
-    lo, hi = task.base.position_bounds()
-    for _ in range(400):
-        result = solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
-        if result.success:
-            return task, solver, result
-    pytest.fail("no successful base pose among 400 random ones on the bundled example")
+    solver, result = first_success(task)
+    return task, solver, result
 
 
 def test_a_success_is_valid_and_consistent(solved):

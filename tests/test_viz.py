@@ -11,15 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
 
 from drake_bpo.cli import main
 from drake_bpo.errors import DrakeBpoError, InputError, SolutionError
 from drake_bpo.generate import example_task_path
 from drake_bpo.solution import write_solution
-from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from drake_bpo.viz import PATHS, Viewer, new_meshcat, write_html
+from tests.conftest import first_success
 
 CHROMIUM = Path("/usr/bin/chromium")
 
@@ -29,14 +28,8 @@ def solved():
     """The bundled example task and a real solution of it: the first success among seeded random
     base positions."""
     task = load_task(example_task_path())
-    solver = TaskSolver(task, seed=3)
-    rng = np.random.default_rng(3)
-    lo, hi = task.base.position_bounds()
-    for _ in range(400):
-        result = solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
-        if result.success:
-            return task, result.to_solution(solver)
-    pytest.fail("no successful base pose among 400 random ones on the bundled example")
+    solver, result = first_success(task)
+    return task, result.to_solution(solver)
 
 
 @pytest.fixture(scope="module")
