@@ -186,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster at ADDRESS")
     s.add_argument("--wall-limit", type=float, default=None,
                    help="hard wall-clock limit per run [s] (default 3 x budget + 120)")
+    s.add_argument("--redo", nargs="+", default=(), choices=["error", "crashed", "timeout"], metavar="STATUS",
+                   help="run again the finished runs with these statuses (error, crashed, timeout)")
     s.add_argument("--html", action="store_true", help="also write a static HTML view of each best solution")
     s.add_argument("--out", type=Path, required=True, help="results folder (re-run the same command to resume)")
     s.add_argument("--no-progress", action="store_true")

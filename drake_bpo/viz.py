@@ -514,3 +514,21 @@ def view_cli(args: Any) -> int:
     except KeyboardInterrupt:
         print()
     return 0
+
+
+def write_bench_views(out_dir: str | Path) -> list[Path]:
+    """One static HTML page per successful run of a results folder (``drake-bpo bench --html``):
+    ``runs/<run_id>/view.html`` beside the run's ``solution.json``. Returns the pages written."""
+    import json
+
+    pages = []
+    for result in sorted(Path(out_dir).glob("runs/*/result.json")):
+        solution = result.parent / "solution.json"
+        if not solution.is_file():
+            continue
+        try:
+            task_file = json.loads(result.read_text())["task_file"]
+        except (OSError, ValueError, KeyError):
+            continue
+        pages.append(write_html(task_file, solution, result.parent / "view.html"))
+    return pages

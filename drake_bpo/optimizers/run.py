@@ -61,10 +61,11 @@ class TraceWriter:
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None):
     """Run one optimizer on one task; returns (RunResult, TaskSolver)."""
-    from drake_bpo.optimizers.base import Budget, make_optimizer, run
+    from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names, run
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
 
+    optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
     budget = Budget(budget_s)  # the budget covers building the scene too
     if solver is None:
         solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost), seed=seed)

@@ -1,0 +1,343 @@
+"""The benchmark runner: a real grid of real runs (real Drake scenes, real solver, real files), each in its
+own process; resume after a kill; crashed, timed-out and failing runs; the same grid on a local Ray
+instance. Budgets are tiny (1 s CPU) and at most 2 processes run at once."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from argparse import Namespace
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from drake_bpo.errors import InputError
+from drake_bpo.generate import example_task_path
+from drake_bpo.study.runner import (PLUGINS_ENV, RunSpec, default_failure_cost, expand_tasks, load_evaluations,
+                                    load_runs, parse_seeds, run_grid, task_set)
+from tests.conftest import ROOT
+
+PY = sys.executable
+BUDGET = 1.0
+TASKS = [example_task_path("simple_0"), example_task_path("simple_1")]
+
+#: optimizers that misbehave on purpose, registered in every run's process through DRAKE_BPO_PLUGINS
+PLUGIN_SOURCE = '''
+"""Test-only optimizers for the runner tests."""
+import os
+import resource
+import signal
+import time
+
+from drake_bpo.optimizers.base import _REGISTRY, Optimizer, register
+
+
+class Segfault(Optimizer):
+    """Kills its own process with SIGSEGV on the first ask (no core file)."""
+
+    name = "test_segfault"
+
+    def ask(self):
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        os.kill(os.getpid(), signal.SIGSEGV)
+
+
+class Sleeper(Optimizer):
+    """Sleeps in ask (no CPU time spent, so the CPU budget never runs out)."""
+
+    name = "test_sleep"
+
+    def ask(self):
+        time.sleep(600)
+        return self.space.nominal()
+
+
+for cls in (Segfault, Sleeper):
+    if cls.name not in _REGISTRY:
+        register(cls)
+'''
+
+
+@pytest.fixture()
+def plugins(tmp_path, monkeypatch):
+    """Write the plugin module, make it importable here and in spawned children (they inherit sys.path
+    and the environment), and name it in DRAKE_BPO_PLUGINS."""
+    folder = tmp_path / "plugins"
+    folder.mkdir()
+    (folder / "rt_test_plugins.py").write_text(PLUGIN_SOURCE)
+    monkeypatch.syspath_prepend(str(folder))
+    monkeypatch.setenv(PLUGINS_ENV, ",".join(filter(None, [os.environ.get(PLUGINS_ENV), "rt_test_plugins"])))
+    return folder
+
+
+def tiny_specs() -> list[RunSpec]:
+    return [RunSpec(t, o, "xyz", 1, BUDGET, 20.0) for t in TASKS for o in ("dummy", "random")]
+
+
+@pytest.fixture(scope="module")
+def tiny_grid(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny_grid")
+    specs = tiny_specs()
+    runs = run_grid(specs, out, workers=2, progress=False)
+    return specs, out, runs
+
+
+# ---- no Drake: names, sets, ids ---------------------------------------------------------------------------
+def test_task_sets_and_failure_costs():
+    assert task_set("Whitman2020/with_torque/variable_base_xyz_any_rot/3g_3o/12") == "simple"
+    assert task_set("Whitman2020/with_torque/variable_base_xyz_any_rot/5g_5o/3") == "hard"
+    assert task_set("Liu2020/Case2b/variable_base_xyz_any_rot/Schunk_DMU_125P_0") == "real"
+    assert task_set("base_opt/edge_case/mystic_field_hard_0") == "edge_hard"
+    assert task_set("base_opt/edge_case/c_sim_medium_0") == "edge_medium"
+    assert task_set("drake_bpo/generated/simple/1") == "generated_simple"
+    assert task_set("drake_bpo/generated/hard/0") == "generated_hard"
+    assert task_set("Whitman2020/with_torque/3g_3o/2") == "other"  # fixed base
+    assert task_set("/x/tasks/Whitman2020/with_torque/variable_base_xyz_any_rot/3g_3o/0.json") == "simple"
+    assert [default_failure_cost(s) for s in ("simple", "generated_simple", "hard", "real", "edge_hard")] == \
+        [20.0, 20.0, 50.0, 50.0, 50.0]
+
+
+def test_seeds_tasks_and_run_ids(tmp_path):
+    assert parse_seeds("1-5") == [1, 2, 3, 4, 5]
+    assert parse_seeds("1,3,7") == [1, 3, 7]
+    assert parse_seeds("1-3,2,9") == [1, 2, 3, 9]
+    with pytest.raises(InputError, match="seeds"):
+        parse_seeds("one")
+
+    folder = tmp_path / "tasks"
+    (folder / "sub").mkdir(parents=True)
+    for name in ("10", "2", "sub/1"):
+        shutil.copy(TASKS[0], folder / f"{name}.json")
+    assert [p.name for p in expand_tasks([folder])] == ["2.json", "10.json", "1.json"]
+    assert [p.name for p in expand_tasks([str(folder / "*.json"), folder / "2.json"])] == ["2.json", "10.json"]
+    with pytest.raises(InputError, match="nope"):
+        expand_tasks([str(folder / "nope*.json")])
+
+    a = RunSpec(TASKS[0], "random", "xyz", 3, 60, 20)
+    assert a.run_id == RunSpec(TASKS[0], "random", "xyz", 3, 60.0, 20.0).run_id  # deterministic
+    assert a.run_id.startswith("simple-1__random__xyz__s3__")
+    bpo = "Whitman2020/with_torque/variable_base_xyz_any_rot/3g_3o/7"
+    (tmp_path / "t7.json").write_text(json.dumps({"header": {"ID": bpo}}))
+    assert RunSpec(tmp_path / "t7.json", "sgd", "xyz_rotvec", 1, 60, 20).run_id.startswith("3g_3o-7__sgd__xyz_rotvec__s1__")
+    others = {RunSpec(TASKS[0], "random", "xyz", 3, 30, 20).run_id, RunSpec(TASKS[0], "random", "xyz", 3, 60, 50).run_id,
+              RunSpec(TASKS[0], "random", "xyz", 3, 60, 20, {"x": 1}).run_id, RunSpec(TASKS[1], "random", "xyz", 3, 60, 20).run_id}
+    assert a.run_id not in others and len(others) == 4
+
+
+# ---- a real grid ------------------------------------------------------------------------------------------
+def test_tiny_grid_end_to_end(tiny_grid):
+    from drake_bpo.solution import load_solution
+    from drake_bpo.task import load_task
+    from drake_bpo.validate import validate
+
+    specs, out, runs = tiny_grid
+    assert list(runs["run_id"]) == [s.run_id for s in specs]
+    assert (runs["status"] == "ok").all(), runs[["run_id", "status", "error"]].to_string()
+    assert set(runs["task_set"]) == {"generated_simple"}
+    assert len(load_runs(out)) == len(specs)
+    index = pd.read_csv(out / "index.csv")
+    assert sorted(index["run_id"]) == sorted(runs["run_id"])
+
+    evals = load_evaluations(out)
+    for rec in runs.to_dict("records"):
+        run_dir = out / "runs" / rec["run_id"]
+        trace = (run_dir / "trace.csv").read_text().splitlines()
+        assert len(trace) - 1 == rec["n_evals"] >= 1
+        assert (evals["run_id"] == rec["run_id"]).sum() == rec["n_evals"]
+        assert rec["cpu_s"] > 0 and rec["wall_s"] > 0 and rec["hostname"]
+        if rec["optimizer"] == "dummy":
+            assert rec["n_evals"] == 1 and rec["stopped"] == "done"
+        if rec["success"]:
+            assert rec["valid"] is True, rec["invalid_reasons"]
+            assert math.isfinite(rec["first_success_cpu_s"]) and rec["best_cost"] < 20.0
+            solution = load_solution(run_dir / "solution.json")
+            assert validate(load_task(rec["task_file"]), solution).valid
+            assert solution.cost == pytest.approx(rec["best_cost"])
+        else:
+            assert rec["best_cost"] == 20.0 and math.isnan(rec["first_success_cpu_s"]) and rec["valid"] is None
+            assert not (run_dir / "solution.json").exists()
+    assert runs["success"].any()
+    assert list(evals.columns[:6]) == ["run_id", "task_id", "task_set", "optimizer", "space", "seed"]
+
+
+def test_kill_midway_and_resume(tmp_path):
+    out = tmp_path / "out"
+    cmd = [PY, "-m", "drake_bpo.cli", "bench", "--tasks", *map(str, TASKS), "--optimizers", "dummy", "random",
+           "--spaces", "xyz", "--seeds", "1", "--budget", str(BUDGET), "--workers", "2", "--out", str(out),
+           "--no-progress"]
+    n_runs = 4
+    log = open(tmp_path / "first.log", "w")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    index = out / "index.csv"
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < 180:
+            if index.exists() and len(index.read_text().splitlines()) - 1 >= 1:
+                break
+            assert proc.poll() is None, (tmp_path / "first.log").read_text()
+            time.sleep(0.05)
+        else:
+            pytest.fail("no run finished within 180 s")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its run processes
+        proc.wait()
+        log.close()
+    finished = {p.parent.name: (p.stat().st_mtime_ns, json.loads(p.read_text())["started"])
+                for p in (out / "runs").glob("*/result.json")}
+    assert 1 <= len(finished) < n_runs, "the study should have been killed mid-way"
+
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stdout + again.stderr
+    after = {p.parent.name: (p.stat().st_mtime_ns, json.loads(p.read_text())["started"])
+             for p in (out / "runs").glob("*/result.json")}
+    assert len(after) == n_runs
+    for rid, stamp in finished.items():
+        assert after[rid] == stamp, f"finished run {rid} was rerun"
+    runs = load_runs(out)
+    assert len(runs) == n_runs and (runs["status"] == "ok").all()
+    assert len(pd.read_csv(index)) == n_runs
+    assert "generated_simple" in again.stdout and "status: ok 4" in again.stdout
+
+
+def test_crashed_error_and_ok_runs(tmp_path, plugins):
+    broken = tmp_path / "broken_task.json"
+    broken.write_text('{"header": {"ID": "x", ')
+    specs = [RunSpec(TASKS[0], "test_segfault", "xyz", 1, BUDGET, 20.0),
+             RunSpec(broken, "dummy", "xyz", 1, BUDGET, 20.0),
+             RunSpec(TASKS[1], "dummy", "xyz", 1, BUDGET, 20.0)]
+    runs = run_grid(specs, tmp_path / "out", workers=2, progress=False).set_index("run_id")
+    crashed, error, ok = (runs.loc[s.run_id] for s in specs)
+    assert crashed["status"] == "crashed" and crashed["exitcode"] == -signal.SIGSEGV
+    assert "SIGSEGV" in crashed["error"] and crashed["n_evals"] == 0 and not crashed["success"]
+    assert error["status"] == "error" and "broken_task.json" in error["error"]
+    assert pd.isna(error["task_id"]) and error["task_set"] == "other"
+    assert ok["status"] == "ok" and ok["success"] and ok["valid"]
+    assert len(load_runs(tmp_path / "out")) == 3  # every run, crashed ones too, has its result.json
+
+
+def test_timeout(tmp_path, plugins):
+    spec = RunSpec(TASKS[0], "test_sleep", "xyz", 1, BUDGET, 20.0)
+    t0 = time.monotonic()
+    runs = run_grid([spec], tmp_path / "out", workers=2, wall_limit=3.0, progress=False)
+    rec = runs.iloc[0]
+    assert rec["status"] == "timeout" and "3 s" in rec["error"]
+    assert 3.0 <= rec["wall_s"] < 3.0 + 5.0 + 3.0 and time.monotonic() - t0 < 20
+
+
+def test_bench_cli_exit_status_on_error(tmp_path, capsys):
+    from drake_bpo.study.runner import bench_cli
+
+    broken = tmp_path / "broken.json"
+    broken.write_text("not json")
+    args = Namespace(tasks=[str(broken)], optimizers=["dummy"], spaces=["xyz"], seeds="1", budget=BUDGET,
+                     failure_cost=None, params=None, workers=1, ray=None, wall_limit=None, html=False,
+                     out=tmp_path / "out", no_progress=True)
+    assert bench_cli(args) == 1
+    text = capsys.readouterr().out
+    assert "error 1" in text and "broken.json" in text
+    assert load_runs(tmp_path / "out").iloc[0]["failure_cost"] == 50.0  # not a simple task
+
+
+# ---- Ray --------------------------------------------------------------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    """A local Ray head started for these tests, all on the loopback address, with the test plugins on
+    its workers' path; stopped by killing its own process group (``ray stop`` would stop every Ray
+    instance on the machine)."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        pytest.skip("ray is not installed")
+    ray_exe = Path(PY).with_name("ray")
+    if not ray_exe.exists():
+        pytest.skip("the ray command is not installed next to the interpreter")
+    port = _free_port()
+    temp = Path(tempfile.mkdtemp(prefix="rt_ray_", dir="/tmp"))
+    (temp / "rt_test_plugins.py").write_text(PLUGIN_SOURCE)
+    # Ray turns 127.0.0.1 into the machine's network address unless clusters are "disabled"; the driver
+    # (this process) reads the switch when it imports ray, so it is set before anything imports ray
+    loopback = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    saved = {k: os.environ.get(k) for k in loopback}
+    os.environ.update(loopback)
+    if "ray" in sys.modules:  # imported already (by another test): flip the switch it read
+        from ray._private import ray_constants
+
+        ray_constants.ENABLE_RAY_CLUSTER = False
+    path = os.pathsep.join(filter(None, [str(temp), os.environ.get("PYTHONPATH")]))
+    log = open(temp / "start.log", "w")
+    proc = subprocess.Popen([str(ray_exe), "start", "--head", "--block", "--num-cpus", "2", "--port", str(port),
+                             "--node-ip-address", "127.0.0.1", "--include-dashboard=false", "--disable-usage-stats",
+                             f"--temp-dir={temp}"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, "PYTHONPATH": path})
+    try:
+        t0 = time.monotonic()
+        while "Ray runtime started" not in (temp / "start.log").read_text():
+            if proc.poll() is not None or time.monotonic() - t0 > 120:
+                pytest.skip("a local Ray instance could not start here: "
+                            + (temp / "start.log").read_text()[-500:])
+            time.sleep(0.2)
+        yield f"127.0.0.1:{port}"
+    finally:  # SIGTERM makes Ray drain for up to 30 s: give it a moment, then kill the whole group
+        for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 10.0)):
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the group's other processes, if the head went first
+        except ProcessLookupError:
+            pass
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def test_ray_grid_gives_the_same_records(tmp_path, tiny_grid, ray_head):
+    specs, _, local = tiny_grid
+    runs = run_grid(specs, tmp_path / "out", ray_address=ray_head, progress=False)
+    assert list(runs["run_id"]) == list(local["run_id"])
+    assert (runs["status"] == "ok").all(), runs[["run_id", "status", "error"]].to_string()
+    keys = ["run_id", "task_id", "task_set", "optimizer", "space", "seed", "budget_s", "failure_cost", "params"]
+    assert runs[keys].equals(local[keys])
+    dummy = runs["optimizer"] == "dummy"  # deterministic: the same cost and verdict as the local runs
+    assert list(runs.loc[dummy, "best_cost"]) == list(local.loc[dummy, "best_cost"])
+    assert list(runs.loc[dummy, "success"]) == list(local.loc[dummy, "success"])
+    assert len(load_evaluations(tmp_path / "out")) == runs["n_evals"].sum()
+    assert len(load_runs(tmp_path / "out")) == len(specs)
+    # resuming on Ray reruns nothing
+    again = run_grid(specs, tmp_path / "out", ray_address=ray_head, progress=False)
+    assert list(again["started"]) == list(runs["started"])
+
+
+def test_ray_crashed_timeout_and_error_runs(tmp_path, ray_head, monkeypatch):
+    monkeypatch.setenv(PLUGINS_ENV, ",".join(filter(None, [os.environ.get(PLUGINS_ENV), "rt_test_plugins"])))
+    specs = [RunSpec(TASKS[0], "test_segfault", "xyz", 1, BUDGET, 20.0),
+             RunSpec(TASKS[0], "test_sleep", "xyz", 1, BUDGET, 20.0),
+             RunSpec(tmp_path / "missing.json", "dummy", "xyz", 1, BUDGET, 20.0)]
+    runs = run_grid(specs, tmp_path / "out", ray_address=ray_head, wall_limit=8.0, progress=False)
+    assert list(runs["status"]) == ["crashed", "timeout", "error"], runs[["run_id", "status", "error"]].to_string()
+    assert "WorkerCrashedError" in runs["error"][0] and "missing.json" in runs["error"][2]
+    assert len(load_runs(tmp_path / "out")) == 3
