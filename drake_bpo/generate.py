@@ -33,9 +33,9 @@ IK (static torque within limits) solves 98.7 % of simple, 96.8 % of hard and 100
 (the misses are the arm's upper links hitting cubes; the base box offers other bases).
 
 The arm is modelled as a scaled copy of the modrob-gen2 stand-in (``drake_bpo.robot``): with ``reach`` R
-(the largest TCP distance from the reach centre), the reach centre is ``0.128 R`` above B on the
+(the largest TCP distance from the reach centre), the reach centre is ``0.1197 R`` above B on the
 vertical J1 axis, and the wrist point (the origin of the last joint, J6, fixed in the TCP frame T at
-``R · (0, -0.0394, -0.0911)``) reaches at most ``0.916 R`` from the reach centre. So a task depends only
+``R · (0, -0.02946, -0.08025)``) reaches at most ``0.928 R`` from the reach centre. So a task depends only
 on ``(kind, seed, reach)``.
 
 The hidden base is written into the header's ``notes`` string (``hiddenBase=[x, y, z]``, with kind,
@@ -95,9 +95,9 @@ EDGE_NEAR = (0.1, 0.2)
 GOAL_GAP = 0.2
 EDGE_GOAL_GAP = 0.6
 #: The arm as a scaled modrob-gen2 stand-in: fractions of the reach R (see the module docstring).
-CENTER_HEIGHT_FRAC = 0.128
-WRIST_REACH_FRAC = 0.916
-WRIST_IN_TCP_FRAC = (0.0, -0.0394, -0.0911)
+CENTER_HEIGHT_FRAC = 0.1197
+WRIST_REACH_FRAC = 0.928
+WRIST_IN_TCP_FRAC = (0.0, -0.02946, -0.08025)
 #: A goal's wrist point stays within this fraction of the wrist reach (pose-only IK found a solution
 #: for ~99 % of goals at 0.95; the misses had their wrist point beyond 0.93 of the wrist reach).
 WRIST_MARGIN = 0.9

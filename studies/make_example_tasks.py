@@ -28,7 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "drake_bpo" / "data" / "tasks"
 BPO24 = ROOT.parent / "shared" / "bpo24" / "tasks"
 
-#: Bundled example name -> (kind, seed).
 #: Bundled example name -> (kind, seed). Simple seed 0 is left out: one of its goals has no collision-free
 #: IK solution at the hidden base (the geometric rules miss ~1 % of simple and ~3 % of hard goals).
 EXAMPLES: dict[str, tuple[str, int]] = {
