@@ -11,7 +11,8 @@ Each candidate comes from one local descent, started at a uniformly random base:
 
 The descent stops when every goal's IK is within its tolerance, or after ``local_opt_steps`` Adam steps;
 its parameters are the candidate that ``ask`` returns and the task solver scores. The next ``ask``
-restarts from a new random base.
+restarts from a new random base: by default the first uniform sample that passes the solver's cheap
+reach test (``start_tries``), so that descents start where the goals can be reached.
 """
 
 from __future__ import annotations
@@ -89,12 +90,14 @@ def delta_and_gradient(space, params: np.ndarray, X_BT: RigidTransform, X_WG: Ri
 class AdamSGD(Optimizer):
     """Adam over IK solutions (see the module doc). Hyperparameters: ``lr`` α, ``beta1`` β1,
     ``beta2`` β2, ``eps``, ``local_ik_iter`` (IK steps per goal per Adam step), ``local_opt_steps``
-    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad]."""
+    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad], ``start_tries``:
+    a descent starts at the first of up to this many uniform samples that passes the solver's cheap
+    reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start)."""
 
     name = "sgd"
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
-                "local_opt_steps": 44, "damping": 0.05}
+                "local_opt_steps": 44, "damping": 0.05, "start_tries": 200}
 
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
@@ -105,7 +108,7 @@ class AdamSGD(Optimizer):
         for key in ("beta1", "beta2"):
             if not 0 <= p[key] < 1:
                 raise ValueError(f"sgd: {key} must lie in [0, 1), but got {p[key]!r}")
-        for key in ("local_ik_iter", "local_opt_steps"):
+        for key in ("local_ik_iter", "local_opt_steps", "start_tries"):
             if int(p[key]) < 1:
                 raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
         self.scene = solver.scene if solver is not None else None
@@ -126,6 +129,7 @@ class AdamSGD(Optimizer):
         lim = scene.limits
         lam2 = self.params["damping"] ** 2
         tol = goal.tolerance
+        errors: list[float] = []
         for _ in range(int(steps)):
             pc, X_WT = self._tcp(X_WB, q)
             if tol.contains(goal.X_WG, X_WT):
@@ -133,6 +137,9 @@ class AdamSGD(Optimizer):
             R_err = goal.X_WG.rotation() @ X_WT.rotation().inverse()
             aa = R_err.ToAngleAxis()
             e = np.concatenate([aa.axis() * aa.angle(), goal.X_WG.translation() - X_WT.translation()])
+            errors.append(float(np.linalg.norm(e)))
+            if len(errors) > 5 and errors[-1] > 0.99 * errors[-6]:
+                break  # stalled (the goal is out of reach from this base): let Adam move the base
             J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, scene.robot.tcp_frame, np.zeros(3),
                                                   plant.world_frame(), plant.world_frame())[:, scene.arm_v_index]
             dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
@@ -141,10 +148,20 @@ class AdamSGD(Optimizer):
         return q, bool(tol.contains(goal.X_WG, X_WT))
 
     # ---- ask/tell ------------------------------------------------------------------------------------
+    def start(self) -> np.ndarray:
+        """A uniform sample of the space, preferring one from which every goal is within reach."""
+        x = self.space.sample(self.rng)
+        for _ in range(int(self.params["start_tries"]) - 1):
+            X_WB = self.space.to_pose(x)
+            if not self.solver.reachable(X_WB) and (not self.solver.task.obstacles or self.solver.pedestal_free(X_WB)):
+                break
+            x = self.space.sample(self.rng)
+        return x
+
     def ask(self) -> np.ndarray:
         p = self.params
         space = self.space
-        x = space.sample(self.rng)
+        x = self.start()
         lim = self.scene.limits
         lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
         qs = [self.rng.uniform(lo, hi) for _ in self.goals]
