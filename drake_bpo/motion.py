@@ -9,7 +9,8 @@ last goal) is collision-free and as fast as possible:
 3. Otherwise repair the colliding edges of the best-ranked combinations, in lower-bound order, with
    (a) a collision-free via configuration, then Drake's KinematicTrajectoryOptimization (KTO)
    warm-started from the via path; (b) the via path itself (stopping at the via point) when KTO fails;
-   (c) KTO from the straight line; (d) two via configurations. (MEASURED.md: a via point is found in
+   (c) two via configurations, smoothed likewise; (d) KTO from the straight line. Repairs are cached per
+   edge, so combinations that share an edge repair it once. (MEASURED.md: a via point is found in
    ~9 ms for 94% of colliding edges, and KTO from it in ~36 ms comes within ~1% of the straight-line
    bound; KTO from the straight line succeeds less often and costs ~0.1 s.) Every optimized segment is re-checked densely before it is
    accepted (MEASURED.md: 18 of 85 KTO "successes" collided between its clearance samples).
@@ -50,18 +51,21 @@ class MotionOptions:
         dense_samples: samples along an optimized path for the dense re-check (plus edge checks
             between consecutive samples at the checker's step).
         via_samples: random via configurations tried per colliding edge.
-        via_spread: standard deviation [rad] of via samples around the segment's midpoint (then
-            uniform samples in the joint box).
+        via_spread: standard deviation [rad] of via samples around the segment's midpoint.
+        via_uniform_share: the share of via samples drawn uniformly from the joint box instead.
+        two_via_keep: how many one-sided via candidates the two-via search keeps from each end.
         time_limit: CPU seconds for the whole motion stage of one base pose.
     """
 
     max_combinations: int = 3
     kto_control_points: int = 10
-    kto_clearance_samples: int = 40
+    kto_clearance_samples: int = 24
     margin: float = 0.005
     dense_samples: int = 200
     via_samples: int = 200
     via_spread: float = 0.8
+    via_uniform_share: float = 0.25
+    two_via_keep: int = 12
     time_limit: float = 2.0
 
 
@@ -169,6 +173,7 @@ class MotionPlanner:
                 return MotionResult(True, qs, segs, lb, "", {"straight": n}, checks)
         # 2. repair the colliding edges of the best few combinations
         repairs: dict[str, int] = {}
+        repaired: dict[tuple, list[Piece] | None] = {}
         for lb, idx in combos[: opt.max_combinations]:
             qs = [cands[k][idx[k]] for k in range(n)]
             segs: list[list[Piece]] = []
@@ -178,7 +183,10 @@ class MotionPlanner:
                 if edge_free(k, idx[k - 1], idx[k]):
                     segs.append([Piece(qs[k - 1], qs[k])])
                     continue
-                pieces = self.repair(X_WB, qs[k - 1], qs[k], rng, stop)
+                key = (k, idx[k - 1], idx[k])
+                if key not in repaired:
+                    repaired[key] = self.repair(X_WB, qs[k - 1], qs[k], rng, stop)
+                pieces = repaired[key]
                 if pieces is None:
                     break
                 repairs[pieces[0].method] = repairs.get(pieces[0].method, 0) + 1
@@ -192,29 +200,34 @@ class MotionPlanner:
         """A collision-free replacement for the colliding straight segment qa → qb, or None.
 
         Cheapest first: a via configuration (a few ms) and KTO warm-started from the via path (tens of
-        ms, and close to the straight-line time); the via path itself when KTO fails; KTO from the
-        straight line; two via configurations."""
+        ms, and close to the straight-line time), or the via path itself when KTO fails; then two via
+        configurations (likewise smoothed by KTO when it can); KTO from the straight line last (it
+        succeeds less often and can take a second)."""
         via = self.find_via(X_WB, qa, qb, rng, stop)
         if via is not None:
             path = self.optimize(X_WB, [qa, via, qb])
             if path is not None:
                 return [Piece(qa, qb, path, "via+kto")]
             return [Piece(qa, via, None, "via"), Piece(via, qb)]
+        vias = self.find_two_vias(X_WB, qa, qb, rng, stop)
+        if vias is not None:
+            v1, v2 = vias
+            path = self.optimize(X_WB, [qa, v1, v2, qb])
+            if path is not None:
+                return [Piece(qa, qb, path, "two vias+kto")]
+            return [Piece(qa, v1, None, "two vias"), Piece(v1, v2), Piece(v2, qb)]
         if time.process_time() < stop:
             path = self.optimize(X_WB, [qa, qb])
             if path is not None:
                 return [Piece(qa, qb, path, "kto")]
-        vias = self.find_two_vias(X_WB, qa, qb, rng, stop)
-        if vias is not None:
-            v1, v2 = vias
-            return [Piece(qa, v1, None, "two vias"), Piece(v1, v2), Piece(v2, qb)]
         return None
 
     def _sample_vias(self, qa, qb, rng, count):
         mid = 0.5 * (qa + qb)
         lo, hi = np.maximum(self.lower, -math.pi), np.minimum(self.upper, math.pi)
+        n_near = int(round(count * (1.0 - self.options.via_uniform_share)))
         for i in range(count):
-            if i < count // 2:
+            if i < n_near:
                 v = mid + rng.normal(0.0, self.options.via_spread, size=mid.shape)
             else:
                 v = rng.uniform(lo, hi)
@@ -249,12 +262,12 @@ class MotionPlanner:
                 return None
             if not self.scene.collision_free(X_WB, v):
                 continue
-            if self.scene.edge_free(X_WB, qa, v):
+            if len(from_a) < self.options.two_via_keep and self.scene.edge_free(X_WB, qa, v):
                 for v2 in to_b:
                     if self.scene.edge_free(X_WB, v, v2):
                         return v, v2
                 from_a.append(v)
-            if self.scene.edge_free(X_WB, v, qb):
+            if len(to_b) < self.options.two_via_keep and self.scene.edge_free(X_WB, v, qb):
                 for v1 in from_a:
                     if v1 is not v and self.scene.edge_free(X_WB, v1, v):
                         return v1, v
@@ -308,7 +321,7 @@ class MotionPlanner:
         kto.SetInitialGuess(BsplineTrajectory(kto.basis(), ctrl0))
         prog.SetInitialGuess(kto.duration(), max(lb_time, 0.1))
         solver = SnoptSolver()
-        prog.SetSolverOption(solver.solver_id(), "Major iterations limit", 100)
+        prog.SetSolverOption(solver.solver_id(), "Major iterations limit", 60)
         try:
             result = solver.Solve(prog)
         except RuntimeError:
