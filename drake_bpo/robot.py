@@ -428,6 +428,13 @@ def _frame_pose(el: ET.Element) -> RigidTransform:
     return RigidTransform(RollPitchYaw(rpy), xyz)
 
 
+#: URDF elements copied into an exported robot, and the attributes of their children that name other
+#: elements (all get the module's prefix, so that modules of the same type do not clash)
+_RENAMED = {"link": {"visual": "name", "collision": "name", "material": "name"},
+            "joint": {"parent": "link", "child": "link"},
+            "transmission": {"joint": "name", "actuator": "name"}}
+
+
 def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | None = None) -> str:
     """One self-contained URDF of the assembled robot (plain URDF: no Drake-only frames), loadable by
     MoveIt, pybullet or Pinocchio. Link names are ``m{i}_{module link}``; the TCP is link ``tcp``.
@@ -443,23 +450,12 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
         fr: dict[str, tuple[str, RigidTransform]] = {}
         for el in root:
             tag = el.tag
-            if tag == "link":
+            if tag in _RENAMED:
                 el.set("name", pre + el.get("name"))
                 for sub in el.iter():
-                    if sub.tag in ("visual", "collision", "material") and sub.get("name"):
-                        sub.set("name", pre + sub.get("name"))
-                robot.append(el)
-            elif tag == "joint":
-                el.set("name", pre + el.get("name"))
-                for sub in el:
-                    if sub.tag in ("parent", "child"):
-                        sub.set("link", pre + sub.get("link"))
-                robot.append(el)
-            elif tag == "transmission":
-                el.set("name", pre + el.get("name"))
-                for sub in el:
-                    if sub.tag in ("joint", "actuator"):
-                        sub.set("name", pre + sub.get("name"))
+                    attr = _RENAMED[tag].get(sub.tag)
+                    if attr and sub.get(attr):
+                        sub.set(attr, pre + sub.get(attr))
                 robot.append(el)
             elif tag == "frame":
                 fr[el.get("name")] = (pre + el.get("link"), _frame_pose(el))
