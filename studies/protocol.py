@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="results folder (default out/protocol_<scale>)")
     args = ap.parse_args(argv)
 
-    from drake_bpo.study.report import write_report
+    from drake_bpo.study.report import default_paper_dir, write_report
     from drake_bpo.study.runner import RunSpec, default_failure_cost, parse_seeds, run_grid, task_set_of_file
     from drake_bpo.optimizers.run import load_params
 
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
           f"x {len(seeds)} seeds), {budget:g} s CPU each, {args.workers} workers; results in {out}", flush=True)
     runs = run_grid(specs, out, workers=args.workers, ray_address=args.ray)
     print(f"finished: {dict(runs['status'].value_counts())}")
-    written = write_report(out, out / "report")
+    written = write_report(out, out / "report", paper_dir=default_paper_dir())
     print("report:", ", ".join(str(p) for p in written.values()))
     table = out / "report" / "table1.md"
     if table.is_file():
