@@ -59,6 +59,14 @@ def _corrupt(solution, **changes):
     return dataclasses.replace(solution, **{k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in changes.items()})
 
 
+def assert_rejected(task, solution, tag: str) -> list[str]:
+    """The validator rejects ``solution`` with a reason starting with ``tag``; returns the reasons."""
+    report = validate(task, solution)
+    assert not report.valid
+    assert any(r.startswith(tag) for r in report.reasons), report.reasons
+    return report.reasons
+
+
 def test_the_validator_rejects_a_sample_moved_into_an_obstacle(solved):
     task, solver, result = solved
     sol = result.to_solution(solver)
@@ -74,10 +82,8 @@ def test_the_validator_rejects_a_sample_moved_into_an_obstacle(solved):
     q = sol.q.copy()
     k = len(q) // 2
     q[k] = np.clip(q_bad, lim.q_lower, lim.q_upper)
-    report = validate(task, _corrupt(sol, q=q))
-    assert not report.valid
-    assert any(r.startswith("collision") for r in report.reasons), report.reasons
-    assert any(r.startswith("consistency") for r in report.reasons), report.reasons
+    reasons = assert_rejected(task, _corrupt(sol, q=q), "collision")
+    assert any(r.startswith("consistency") for r in reasons), reasons
 
 
 def test_the_validator_rejects_a_limit_exceeded(solved):
@@ -86,9 +92,7 @@ def test_the_validator_rejects_a_limit_exceeded(solved):
     dq = sol.dq.copy()
     k = int(np.argmax(np.abs(dq).max(axis=1)))
     dq[k] *= 1.0 + 2.0 * solver.scene.limits.v_max.max() / max(np.abs(dq[k]).max(), 1e-9)
-    report = validate(task, _corrupt(sol, dq=dq))
-    assert not report.valid
-    assert any(r.startswith("limit dq") for r in report.reasons), report.reasons
+    assert_rejected(task, _corrupt(sol, dq=dq), "limit dq")
 
 
 def test_the_validator_rejects_a_goal_missed(solved):
@@ -98,25 +102,20 @@ def test_the_validator_rejects_a_goal_missed(solved):
     k = int(np.argmin(np.abs(sol.t - sol.goal2time[goal.id])))
     q = sol.q.copy()
     q[k, 0] += 0.01  # 10 mrad at J1 moves the TCP by several mm
-    report = validate(task, _corrupt(sol, q=q))
-    assert not report.valid
-    assert any(r.startswith(f"goal {goal.id}: not reached") for r in report.reasons), report.reasons
+    assert_rejected(task, _corrupt(sol, q=q), f"goal {goal.id}: not reached")
 
 
 def test_the_validator_rejects_a_base_outside_the_box(solved):
     task, solver, result = solved
     sol = result.to_solution(solver)
     X = RigidTransform(result.X_WB.rotation(), result.X_WB.translation() + np.array([2.5, 0.0, 0.0]))
-    report = validate(task, _corrupt(sol, X_WB=X))
-    assert not report.valid
-    assert any(r.startswith("base") for r in report.reasons), report.reasons
+    assert_rejected(task, _corrupt(sol, X_WB=X), "base")
 
 
 def test_the_validator_rejects_a_wrong_cost(solved):
     task, solver, result = solved
     sol = result.to_solution(solver)
-    report = validate(task, _corrupt(sol, cost=sol.cost - 1.0))
-    assert not report.valid and any(r.startswith("cost") for r in report.reasons)
+    assert_rejected(task, _corrupt(sol, cost=sol.cost - 1.0), "cost")
 
 
 def test_early_stages_reject_with_their_reason():
