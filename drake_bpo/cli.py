@@ -56,9 +56,13 @@ def cmd_robot(args: argparse.Namespace) -> int:
 def _base_pose(values: list[float]):
     from drake_bpo.space import pose_from_xyz_rotvec
 
+    import math
+
     if len(values) not in (3, 6):
         raise SystemExit("drake-bpo: error: --base takes 3 numbers (x y z in m) or 6 (x y z rx ry rz, "
                          f"axis-angle in rad), but got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise SystemExit(f"drake-bpo: error: --base values must be finite numbers, but got {values}")
     return pose_from_xyz_rotvec(values)
 
 
