@@ -174,6 +174,22 @@ class GoalIK:
             return "static torque over limit", d
         return "", d
 
+    def solve_from(self, i: int, X_WB: RigidTransform | None, starts: list[np.ndarray],
+                   deadline: float | None = None) -> list[np.ndarray | None]:
+        """Pose-only IK for goal i from each arm start [rad] (about 2 ms a solve): per start, the answer
+        when it keeps the margin and the static torque limits, else None. SNOPT ends near its start,
+        so a start taken from a neighbouring goal's configuration gives a solution close to it."""
+        prog = self._program(i, False)
+        out: list[np.ndarray | None] = []
+        for q0 in starts:
+            q = None
+            if deadline is None or time.process_time() < deadline:
+                q = prog.solve(X_WB, q0)
+                if q is not None and self.check(X_WB, q)[0]:
+                    q = None
+            out.append(q)
+        return out
+
     def solve_goal(self, i: int, X_WB: RigidTransform | None, rng: np.random.Generator,
                    deadline: float | None = None) -> GoalIKResult:
         """Search distinct collision-free IK solutions of goal i at base X_WB.

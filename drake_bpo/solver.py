@@ -248,7 +248,8 @@ class TaskSolver:
 
         t0 = time.process_time()
         try:
-            plan = self.motion.plan(X_WB, solutions, rng, deadline)
+            plan = self.motion.plan(X_WB, solutions, rng, deadline,
+                                    more_solutions=lambda i, starts: self.ik.solve_from(i, X_WB, starts, deadline))
         except RuntimeError as e:  # a Drake failure inside a repair is a failed stage
             times["motion"] = time.process_time() - t0
             return done("motion", f"motion planning failed: {e}")

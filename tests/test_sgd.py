@@ -66,3 +66,33 @@ def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
     assert [r["params"] for r in candidates(8).trace] != [r["params"] for r in a.trace]
     assert a.success, [r["reason"] for r in a.trace]
     assert validate(solver.task, a.best.to_solution(solver)).valid
+
+
+def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
+    """Clipped DLS steps converge from most random starts where the goals are reachable (full steps
+    with a stall rule converged for 38% on the tuning tasks; clipped ones for 96%)."""
+    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=3, solver=solver)
+    rng = np.random.default_rng(3)
+    lo, hi = solver.task.base.position_bounds()
+    for _ in range(300):
+        X_WB = RigidTransform(rng.uniform(lo, hi))
+        if solver.evaluate(X_WB).stage in ("motion", "timing", "done"):
+            break
+    else:
+        pytest.fail("no IK-feasible base found")
+    lim = solver.scene.limits
+    results = [opt.ik_steps(X_WB, g, rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi)), 33)[1]
+               for g in solver.goals for _ in range(10)]
+    assert np.mean(results) >= 0.6, np.mean(results)
+
+
+def test_ask_hands_collision_free_postures_to_the_solver_ik(solver):
+    opt = make_optimizer("sgd", make_space("xyz_rotvec", solver.task), seed=5, solver=solver)
+    solver.ik.warm.clear()
+    x = opt.ask()
+    X_WB = opt.space.to_pose(x)
+    assert opt.converged >= 1 and set(solver.ik.warm) == set(range(len(solver.goals)))
+    for i, goal in enumerate(solver.goals):
+        for q in solver.ik.warm[i]:
+            assert goal.tolerance.contains(goal.X_WG, solver.scene.tcp_pose(X_WB, q))
+            assert solver.scene.collision_free(X_WB, q)

@@ -90,25 +90,31 @@ def delta_and_gradient(space, params: np.ndarray, X_BT: RigidTransform, X_WG: Ri
 class AdamSGD(Optimizer):
     """Adam over IK solutions (see the module doc). Hyperparameters: ``lr`` α, ``beta1`` β1,
     ``beta2`` β2, ``eps``, ``local_ik_iter`` (IK steps per goal per Adam step), ``local_opt_steps``
-    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad], ``start_tries``:
+    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad], ``max_ik_step``
+    the largest joint move of one IK step [rad], ``start_tries``:
     a descent starts at the first of up to this many uniform samples that passes the solver's cheap
-    reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start)."""
+    reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start),
+    ``extra_postures`` (further DLS postures per goal handed to the solver's IK), ``screen_collisions``
+    (drop descents with no collision-free posture for some goal) and ``descents_per_ask``. With
+    ``start_tries=1, extra_postures=0, screen_collisions=False, descents_per_ask=1`` it is the study's
+    plain variant."""
 
     name = "sgd"
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
-                "local_opt_steps": 44, "damping": 0.05, "start_tries": 200}
+                "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
+                "extra_postures": 2, "screen_collisions": True, "descents_per_ask": 4}
 
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
         p = self.params
-        for key in ("lr", "eps", "damping"):
+        for key in ("lr", "eps", "damping", "max_ik_step"):
             if not p[key] > 0:
                 raise ValueError(f"sgd: {key} must be positive, but got {p[key]!r}")
         for key in ("beta1", "beta2"):
             if not 0 <= p[key] < 1:
                 raise ValueError(f"sgd: {key} must lie in [0, 1), but got {p[key]!r}")
-        for key in ("local_ik_iter", "local_opt_steps", "start_tries"):
+        for key in ("local_ik_iter", "local_opt_steps", "start_tries", "descents_per_ask"):
             if int(p[key]) < 1:
                 raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
         self.scene = solver.scene if solver is not None else None
@@ -124,12 +130,17 @@ class AdamSGD(Optimizer):
         return pc, scene.robot.tcp_frame.CalcPoseInWorld(pc)
 
     def ik_steps(self, X_WB: RigidTransform, goal, q: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
-        """Damped-least-squares IK steps toward goal.X_WG; returns (q, within tolerance)."""
+        """Damped-least-squares IK steps toward goal.X_WG; returns (q, within tolerance).
+
+        Each step is scaled down so that no joint moves more than ``max_ik_step`` rad: from a random
+        start, full DLS steps overshoot and cycle (measured at reachable bases of the tuning tasks:
+        38% of the goals converged within 33 steps with full steps and a stall rule, 96% with steps
+        clipped at 0.6 rad, in 11 steps on average)."""
         scene, plant = self.scene, self.scene.plant
         lim = scene.limits
         lam2 = self.params["damping"] ** 2
+        max_step = self.params["max_ik_step"]
         tol = goal.tolerance
-        errors: list[float] = []
         for _ in range(int(steps)):
             pc, X_WT = self._tcp(X_WB, q)
             if tol.contains(goal.X_WG, X_WT):
@@ -137,28 +148,41 @@ class AdamSGD(Optimizer):
             R_err = goal.X_WG.rotation() @ X_WT.rotation().inverse()
             aa = R_err.ToAngleAxis()
             e = np.concatenate([aa.axis() * aa.angle(), goal.X_WG.translation() - X_WT.translation()])
-            errors.append(float(np.linalg.norm(e)))
-            if len(errors) > 5 and errors[-1] > 0.99 * errors[-6]:
-                break  # stalled (the goal is out of reach from this base): let Adam move the base
             J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, scene.robot.tcp_frame, np.zeros(3),
                                                   plant.world_frame(), plant.world_frame())[:, scene.arm_v_index]
             dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
+            largest = np.abs(dq).max()
+            if largest > max_step:
+                dq *= max_step / largest
             q = np.clip(q + dq, lim.q_lower, lim.q_upper)
         _, X_WT = self._tcp(X_WB, q)
         return q, bool(tol.contains(goal.X_WG, X_WT))
 
-    # ---- ask/tell ------------------------------------------------------------------------------------
-    def start(self) -> np.ndarray:
-        """A uniform sample of the space, preferring one from which every goal is within reach."""
-        x = self.space.sample(self.rng)
-        for _ in range(int(self.params["start_tries"]) - 1):
-            X_WB = self.space.to_pose(x)
-            if not self.solver.reachable(X_WB) and (not self.solver.task.obstacles or self.solver.pedestal_free(X_WB)):
-                break
-            x = self.space.sample(self.rng)
-        return x
+    def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
+        """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
+        random starts (distinct by 0.3 rad). With ``screen_collisions``, only collision-free ones are
+        kept (checker paddings, ~20 µs a check), and None says some goal has none: the solver's
+        collision-free IK would most likely fail there too, at ~0.3 s."""
+        lim = self.scene.limits
+        lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
+        screen = bool(self.params["screen_collisions"])
+        out = []
+        for i, goal in enumerate(self.goals):
+            found = [qs[i].copy()]
+            for _ in range(int(self.params["extra_postures"])):
+                q, ok = self.ik_steps(X_WB, goal, self.rng.uniform(lo, hi), self.params["local_ik_iter"])
+                if ok and all(np.abs((q - s + math.pi) % (2 * math.pi) - math.pi).max() > 0.3 for s in found):
+                    found.append(q)
+            if screen:
+                found = [q for q in found if self.scene.collision_free(X_WB, q)]
+                if not found:
+                    return None
+            out.append(found)
+        return out
 
-    def ask(self) -> np.ndarray:
+    def descend(self) -> tuple[np.ndarray, list[np.ndarray] | None]:
+        """One local descent from a new start: (parameters, per-goal configurations when every goal's
+        IK converged, else None)."""
         p = self.params
         space = self.space
         x = self.start()
@@ -183,10 +207,39 @@ class AdamSGD(Optimizer):
                     grad += g
             if all_ok:
                 self.converged += 1
-                break
+                return x, qs
             m = b1 * m + (1 - b1) * grad
             v = b2 * v + (1 - b2) * grad * grad
             m_hat = m / (1 - b1 ** t)
             v_hat = v / (1 - b2 ** t)
             x = space.clip(x - lr * m_hat / (np.sqrt(v_hat) + eps))
+        return x, None
+
+    # ---- ask/tell ------------------------------------------------------------------------------------
+    def start(self) -> np.ndarray:
+        """A uniform sample of the space, preferring one from which every goal is within reach."""
+        x = self.space.sample(self.rng)
+        for _ in range(int(self.params["start_tries"]) - 1):
+            X_WB = self.space.to_pose(x)
+            if not self.solver.reachable(X_WB) and (not self.solver.task.obstacles or self.solver.pedestal_free(X_WB)):
+                break
+            x = self.space.sample(self.rng)
+        return x
+
+    def ask(self) -> np.ndarray:
+        """The next candidate: the end of a descent whose IK converged for every goal (and, with
+        ``screen_collisions``, has a collision-free posture per goal), after at most
+        ``descents_per_ask`` descents; the last descent's end otherwise. The postures found become the
+        solver's first IK starts for the candidate."""
+        for _ in range(int(self.params["descents_per_ask"])):
+            x, qs = self.descend()
+            if qs is None:
+                continue
+            X_WB = self.space.to_pose(x)
+            found = self.postures(X_WB, qs)
+            if found is None:
+                continue
+            for i, starts in enumerate(found):
+                self.solver.ik.warm[i] = starts
+            return x
         return x
