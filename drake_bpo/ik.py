@@ -126,6 +126,30 @@ class _Program:
         return result.GetSolution(self.arm_vars)
 
 
+def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, X_WG: RigidTransform,
+             damping: float, max_step: float = math.inf) -> tuple[np.ndarray, RigidTransform, np.ndarray]:
+    """One damped-least-squares IK step of the arm toward the TCP pose X_WG (world frame).
+
+    Returns (q + Δq clipped to the joint limits, X_WT at q, the error e at q): e stacks the rotation
+    vector [rad] and the position error [m] from the TCP to X_WG, both in W, and
+    Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e with J the TCP's spatial-velocity Jacobian in W and λ = ``damping``,
+    scaled down so that no joint moves more than ``max_step`` [rad]."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant, frame, lim = scene.plant, scene.robot.tcp_frame, scene.limits
+    pc = scene.set_configuration(X_WB, q, context)
+    X_WT = frame.CalcPoseInWorld(pc)
+    rot = (X_WG.rotation() @ X_WT.rotation().inverse()).ToAngleAxis()
+    e = np.concatenate([rot.axis() * rot.angle(), X_WG.translation() - X_WT.translation()])
+    J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(),
+                                          plant.world_frame())[:, scene.arm_v_index]
+    dq = J.T @ np.linalg.solve(J @ J.T + damping ** 2 * np.eye(6), e)
+    largest = np.abs(dq).max()
+    if largest > max_step:
+        dq *= max_step / largest
+    return np.clip(q + dq, lim.q_lower, lim.q_upper), X_WT, e
+
+
 def _angular_distance(a: np.ndarray, b: np.ndarray) -> float:
     d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
     return float(d.max())

@@ -10,18 +10,27 @@ last goal) is collision-free and as fast as possible:
    each goal seeded from its neighbours' configurations: they lie close to the neighbour in joint
    space, so the straight edge to it is short and often free; then step 2 again.
 4. Otherwise make the colliding edges of the best-ranked combinations feasible with via
-   configurations, cheapest first: one via (the tool's retract poses — the TCP backed off along its
-   tool axis — then samples around the segment), then two vias (retract-to-retract, then retract or
-   sampled pairs). Repairs are cached per edge, so combinations that share an edge repair it once.
+   configurations, cheapest first: one via (the tool's retract poses — the TCP moved back along its
+   tool axis, up, or sideways — then samples around the segment), then two vias (a retract of each
+   end, or sampled pairs). Repairs are cached per edge, so combinations that share an edge repair
+   it once.
 5. Smooth each via path of the chosen combination with Drake's KinematicTrajectoryOptimization (KTO)
    warm-started from it, while time remains; a smoothed path replaces the via path when KTO succeeds,
    is faster, and passes a dense re-check (MEASURED.md: KTO from a via comes within ~1% of the
    straight-line bound; 18 of 85 KTO "successes" collided between its clearance samples).
-   KTO from the straight line is the last resort for an edge no via repairs.
+6. Last resorts, when no via repairs an edge: the 2π-shifted versions of the candidates in J1–J3
+   (going the other way round often clears the robot's own links; all straight), then KTO from the
+   straight line.
 
 Finding vias first and optimizing only the chosen combination keeps the stage's time for feasibility:
-KTO costs ~0.1–0.5 s a call, a via search a few ms. Candidate edges are screened with the scene's coarse
-edge check and the chosen ones checked at the full resolution.
+KTO costs ~0.1–0.5 s a call, a via search a few ms. Candidate edges are screened with the scene's
+coarse edge check and the chosen ones checked at full resolution.
+
+Measured on the 70 tuning tasks (``studies/bench_solver.py``): motion found for 97.1% of the IK-feasible
+poses, against 90.7% with KTO repairs inside the search and without steps 3 and 6; more than half of
+the colliding straight edges collide with the robot itself, not with obstacles. What is left fails in
+crowded cells where only a chain of several vias gets through: a 1500-node roadmap found those, in
+seconds, so it is not used.
 
 A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
 timed rest-to-rest by ``drake_bpo.timing``.
@@ -41,6 +50,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_bpo.ik import dls_step
 from drake_bpo.scene import Scene
 from drake_bpo.timing import straight_line_time, straight_line_times
 
@@ -357,22 +367,14 @@ class MotionPlanner:
         """A configuration that moves the TCP from its pose at q by ``offset_W`` [m, world frame] with
         its orientation kept: damped-least-squares steps from q (approximate after ``steps``; a via
         needs no precision)."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
-        scene, plant = self.scene, self.scene.plant
-        X_WT0 = scene.tcp_pose(X_WB, q, self._context)
+        X_WT0 = self.scene.tcp_pose(X_WB, q, self._context)
         target = RigidTransform(X_WT0.rotation(), X_WT0.translation() + np.asarray(offset_W, float))
         qk = np.array(q, float)
         for _ in range(steps):
-            pc = scene.set_configuration(X_WB, qk, self._context)
-            X_WT = scene.robot.tcp_frame.CalcPoseInWorld(pc)
-            rot = (target.rotation() @ X_WT.rotation().inverse()).ToAngleAxis()
-            e = np.concatenate([rot.axis() * rot.angle(), target.translation() - X_WT.translation()])
+            q_next, _, e = dls_step(self.scene, self._context, X_WB, qk, target, damping=0.01)
             if np.linalg.norm(e) < 1e-4:
                 break
-            J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, scene.robot.tcp_frame, np.zeros(3),
-                                                  plant.world_frame(), plant.world_frame())[:, scene.arm_v_index]
-            qk = np.clip(qk + J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e), self.lower, self.upper)
+            qk = q_next
         return qk
 
     def retracts(self, X_WB, q: np.ndarray) -> list[np.ndarray]:

@@ -22,8 +22,8 @@ import math
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import JacobianWrtVariable
 
+from drake_bpo.ik import dls_step
 from drake_bpo.optimizers.base import Optimizer, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
@@ -136,25 +136,13 @@ class AdamSGD(Optimizer):
         start, full DLS steps overshoot and cycle (measured at reachable bases of the tuning tasks:
         38% of the goals converged within 33 steps with full steps and a stall rule, 96% with steps
         clipped at 0.6 rad, in 11 steps on average)."""
-        scene, plant = self.scene, self.scene.plant
-        lim = scene.limits
-        lam2 = self.params["damping"] ** 2
-        max_step = self.params["max_ik_step"]
+        damping, max_step = self.params["damping"], self.params["max_ik_step"]
         tol = goal.tolerance
         for _ in range(int(steps)):
-            pc, X_WT = self._tcp(X_WB, q)
+            q_next, X_WT, _ = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, damping, max_step)
             if tol.contains(goal.X_WG, X_WT):
                 return q, True
-            R_err = goal.X_WG.rotation() @ X_WT.rotation().inverse()
-            aa = R_err.ToAngleAxis()
-            e = np.concatenate([aa.axis() * aa.angle(), goal.X_WG.translation() - X_WT.translation()])
-            J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, scene.robot.tcp_frame, np.zeros(3),
-                                                  plant.world_frame(), plant.world_frame())[:, scene.arm_v_index]
-            dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
-            largest = np.abs(dq).max()
-            if largest > max_step:
-                dq *= max_step / largest
-            q = np.clip(q + dq, lim.q_lower, lim.q_upper)
+            q = q_next
         _, X_WT = self._tcp(X_WB, q)
         return q, bool(tol.contains(goal.X_WG, X_WT))
 
