@@ -183,14 +183,16 @@ INVALID = {
     "bo": [("acq_func", "UCB"), ("xi", -0.1), ("xi", math.nan), ("kappa", 0), ("n_initial_points", 0),
            ("n_initial_points", 3.5), ("initial_point_generator", "grid"), ("acq_optimizer", "adam"),
            ("ask_strategy", "cl_median"), ("batch_size", 0)],
+    "sgd": [("lr", 0), ("beta1", 1.0), ("beta2", -0.1), ("damping", 0), ("max_ik_step", 0), ("local_ik_iter", 0),
+            ("start_tries", 0), ("extra_postures", -1), ("screen_collisions", "no"), ("descents_per_ask", 0)],
 }
 
 
 @pytest.mark.parametrize("name,key,value", [(n, k, v) for n, cases in INVALID.items() for k, v in cases])
 def test_invalid_hyperparameter_value(name, key, value):
     space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
-    with pytest.raises(ValueError, match=key):
-        make_optimizer(name, space, 0, **{key: value})
+    with pytest.raises(ValueError, match=key):  # the class itself: values are checked before any solver is used
+        optimizer_class(name)(space, 0, None, **{key: value})
 
 
 # ---- the GA -----------------------------------------------------------------------------------------------

@@ -117,6 +117,10 @@ class AdamSGD(Optimizer):
         for key in ("local_ik_iter", "local_opt_steps", "start_tries", "descents_per_ask"):
             if int(p[key]) < 1:
                 raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
+        if int(p["extra_postures"]) < 0:
+            raise ValueError(f"sgd: extra_postures must be at least 0, but got {p['extra_postures']!r}")
+        if not isinstance(p["screen_collisions"], (bool, np.bool_)):
+            raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
         self.scene = solver.scene if solver is not None else None
         self.goals = list(solver.goals) if solver is not None else []
         self._ctx = self.scene.diagram.CreateDefaultContext() if self.scene is not None else None
