@@ -11,6 +11,8 @@ Drake objects do not pickle: each worker process builds its own Scene.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -189,8 +191,15 @@ class Scene:
         return self.robot.tcp_frame.CalcPoseInWorld(pc)
 
     def collision_free(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        """True when the robot at (X_WB, q) is free of obstacles and of itself (checker paddings)."""
-        return bool(self.checker.CheckConfigCollisionFree(self.full_q(X_WB, q)))
+        """True when the robot at (X_WB, q) is free of obstacles and of itself (checker paddings).
+
+        FCL's GJK can fail on a nearly touching pair (e.g. two capsules 1e-13 m apart raise "The
+        origin is outside of the polytope"); a configuration that cannot be checked counts as
+        colliding, here and in :meth:`edge_free` and :meth:`min_distance`."""
+        try:
+            return bool(self.checker.CheckConfigCollisionFree(self.full_q(X_WB, q)))
+        except RuntimeError:
+            return False
 
     def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False) -> bool:
         """True when the straight joint-space segment q_a → q_b is collision-free (checked every
@@ -200,23 +209,30 @@ class Scene:
         (a screen for candidates that are fully checked later)."""
         checker, a, b = self.checker, self.full_q(X_WB, q_a), self.full_q(X_WB, q_b)
         step = self.options.coarse_edge_step
-        if step > self.options.edge_step_size:
-            checker.set_edge_step_size(step)
-            try:
-                free = checker.CheckEdgeCollisionFree(a, b)
-            finally:
-                checker.set_edge_step_size(self.options.edge_step_size)
-            if not free or coarse:
-                return bool(free)
-        return bool(checker.CheckEdgeCollisionFree(a, b))
+        try:
+            if step > self.options.edge_step_size:
+                checker.set_edge_step_size(step)
+                try:
+                    free = checker.CheckEdgeCollisionFree(a, b)
+                finally:
+                    checker.set_edge_step_size(self.options.edge_step_size)
+                if not free or coarse:
+                    return bool(free)
+            return bool(checker.CheckEdgeCollisionFree(a, b))
+        except RuntimeError:  # an uncheckable configuration on the edge (see collision_free)
+            return False
 
     def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
                      which: str = "all") -> float:
         """Smallest signed distance [m] (less the checker's padding) over the non-filtered pairs,
-        capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot)."""
+        capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot);
+        −inf when the distance query fails (see :meth:`collision_free`)."""
         from pydrake.planning import RobotCollisionType
 
-        clearance = self.checker.CalcRobotClearance(self.full_q(X_WB, q), influence)
+        try:
+            clearance = self.checker.CalcRobotClearance(self.full_q(X_WB, q), influence)
+        except RuntimeError:
+            return -math.inf
         d = clearance.distances()
         if which != "all":
             wanted = RobotCollisionType.kEnvironmentCollision if which == "env" else RobotCollisionType.kSelfCollision

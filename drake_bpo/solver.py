@@ -191,7 +191,10 @@ class TaskSolver:
     def pedestal_free(self, X_WB: RigidTransform) -> bool:
         """True when the first module (which no joint moves) is clear of obstacles."""
         q_full = self.scene.full_q(X_WB, np.zeros(self.scene.num_joints))
-        clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
+        try:
+            clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
+        except RuntimeError:  # FCL's GJK failed on a touching pair: cannot be shown clear
+            return False
         d, robot = clearance.distances(), clearance.robot_indices()
         return not any(d[k] < 0 and robot[k] in self._base_bodies for k in range(len(d)))
 

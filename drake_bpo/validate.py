@@ -207,16 +207,19 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
 def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
     checker = scene.checker
     full = [scene.full_q(None, qk) for qk in q]
-    free = checker.CheckConfigsCollisionFree(full)
+    try:
+        free = checker.CheckConfigsCollisionFree(full)
+    except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
+        free = [scene.collision_free(None, qk) for qk in q]
     bad = [k for k, f in enumerate(free) if not f]
     for k in bad[:max_reasons]:
-        rep.fail(f"collision: the robot collides at t = {t[k]:.3f} s")
+        rep.fail(f"collision: the robot collides (or cannot be checked) at t = {t[k]:.3f} s")
     edges = 0
     for k in range(len(full) - 1):
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
-        if not checker.CheckEdgeCollisionFree(full[k], full[k + 1]):
+        if not scene.edge_free(None, q[k], q[k + 1]):
             rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s collides")
             break
     rep.checked["edges"] = edges

@@ -98,3 +98,19 @@ def test_tours_with_repaired_segments_pass_the_validator():
             if len(repaired) >= 3:
                 break
     assert repaired, "no repaired tour among 400 poses of task 20"
+
+
+@needs_bpo24
+def test_a_configuration_fcl_cannot_check_counts_as_colliding():
+    """FCL's GJK raises on this nearly touching capsule pair (task 66, found by the via search);
+    the scene treats the configuration as colliding instead of raising, and so does every query."""
+    task = load_task(SIMPLE / "66.json")
+    scene = TaskSolver(task).scene
+    X_WB = RigidTransform([0.35618327202592637, 0.2836567334147566, -0.18774255252576788])
+    q = np.array([-0.003073268528345441, -2.7518763314243744, -3.1513655080870695, -4.063095897942297,
+                  -1.0789345831173023, -1.1536015413973186])
+    with pytest.raises(RuntimeError):  # the reproducer still reproduces
+        scene.checker.CheckConfigCollisionFree(scene.full_q(X_WB, q))
+    assert scene.collision_free(X_WB, q) is False
+    assert scene.min_distance(X_WB, q) == -np.inf
+    assert scene.edge_free(X_WB, q, q + 0.01) is False
