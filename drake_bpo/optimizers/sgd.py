@@ -103,7 +103,7 @@ class AdamSGD(Optimizer):
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
                 "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
-                "extra_postures": 2, "screen_collisions": True, "descents_per_ask": 4}
+                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4}
 
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
