@@ -26,7 +26,7 @@ Finding vias first and optimizing only the chosen combination keeps the stage's 
 KTO costs ~0.1–0.5 s a call, a via search a few ms. Candidate edges are screened with the scene's
 coarse edge check and the chosen ones checked at full resolution.
 
-Measured on the 70 tuning tasks (``studies/bench_solver.py``): motion found for 98.4% of the IK-feasible
+Measured on the 70 tuning tasks (``studies/bench_solver.py``): motion found for 98.3% of the IK-feasible
 poses (97.1% without step 6; 90.7% with KTO repairs inside the search and without steps 3 and 6);
 more than half of the colliding straight edges collide with the robot itself, not with obstacles. What is left fails in
 crowded cells where only a chain of several vias gets through: a 1500-node roadmap found those, in
