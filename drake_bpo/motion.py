@@ -70,8 +70,8 @@ class MotionOptions:
         margin: clearance [m] that KTO keeps (robot–obstacle and robot–robot).
         dense_samples: samples along an optimized path for the dense re-check (plus edge checks
             between consecutive samples at the checker's step).
-        retract_distances: distances [m] by which the TCP backs off along its tool axis (−z of T) to
-            make the retract via configurations of an edge's end points.
+        retract_distances: distances [m] by which the TCP moves away (see :meth:`MotionPlanner.retracts`)
+            to make the retract via configurations of an edge's end points.
         via_samples: random via configurations tried per colliding edge (one-via and two-via search each).
         via_spread: standard deviation [rad] of via samples around the segment's midpoint.
         via_uniform_share: the share of via samples drawn uniformly from the joint box instead.
@@ -298,7 +298,8 @@ class MotionPlanner:
             return fail("motion time limit")
 
         # Feasibility first: via repairs of the best few combinations' colliding edges.
-        repaired: dict[tuple, list[np.ndarray] | None] = {}
+        # per edge: its via path, a KTO Piece, None (no via; KTO not tried yet) or False (KTO failed too)
+        repaired: dict[tuple, list[np.ndarray] | Piece | None | bool] = {}
         top = list(itertools.islice(self.ranked_combinations(cands), opt.max_combinations))
 
         for last_resort in (False, True):
@@ -350,11 +351,11 @@ class MotionPlanner:
     def via_path(self, X_WB, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator,
                  stop: float) -> list[np.ndarray] | None:
         """[qa, via…, qb] with every straight edge collision-free (one via, else two), or None."""
-        retracts = self.retracts(X_WB, qa) + self.retracts(X_WB, qb)
-        via = self.find_via(X_WB, qa, qb, rng, stop, retracts)
+        ra, rb = self.retracts(X_WB, qa), self.retracts(X_WB, qb)
+        via = self.find_via(X_WB, qa, qb, rng, stop, ra + rb)
         if via is not None:
             return [qa, via, qb]
-        vias = self.find_two_vias(X_WB, qa, qb, rng, stop)
+        vias = self.find_two_vias(X_WB, qa, qb, rng, stop, ra, rb)
         if vias is not None:
             return [qa, *vias, qb]
         return None
@@ -393,6 +394,12 @@ class MotionPlanner:
                 out.append(r)
         return out
 
+    def _free_vias(self, X_WB, qa, qb, rng):
+        """``via_samples`` via samples for the edge qa → qb (see ``via_spread``), the collision-free ones."""
+        for v in self._sample_vias(qa, qb, rng, self.options.via_samples):
+            if self.scene.collision_free(X_WB, v):
+                yield v
+
     def _sample_vias(self, qa, qb, rng, count):
         mid = 0.5 * (qa + qb)
         lo, hi = np.maximum(self.lower, -math.pi), np.minimum(self.upper, math.pi)
@@ -411,13 +418,7 @@ class MotionPlanner:
         scene = self.scene
         found: list[tuple[float, np.ndarray]] = []
 
-        def stream():
-            yield from first
-            for v in self._sample_vias(qa, qb, rng, self.options.via_samples):
-                if scene.collision_free(X_WB, v):
-                    yield v
-
-        for v in stream():
+        for v in itertools.chain(first, self._free_vias(X_WB, qa, qb, rng)):
             if time.process_time() > stop or len(found) >= 3:
                 break
             if scene.edge_free(X_WB, qa, v, coarse=True) and scene.edge_free(X_WB, v, qb, coarse=True):
@@ -427,7 +428,8 @@ class MotionPlanner:
                 return v
         return None
 
-    def find_two_vias(self, X_WB, qa, qb, rng, stop) -> tuple[np.ndarray, np.ndarray] | None:
+    def find_two_vias(self, X_WB, qa, qb, rng, stop, retracts_a: list[np.ndarray] = (),
+                      retracts_b: list[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray] | None:
         """Two via configurations v1, v2: qa → v1 → v2 → qb all straight and free. Candidates are the
         retract configurations of qa (for v1) and qb (for v2) and samples; each new candidate is tested
         only against those kept so far (every pair once), with the coarse screen, and the first pair
@@ -441,13 +443,9 @@ class MotionPlanner:
             return scene.edge_free(X_WB, qa, v1) and scene.edge_free(X_WB, v1, v2) and scene.edge_free(X_WB, v2, qb)
 
         def stream():
-            for v in self.retracts(X_WB, qa):
-                yield v, "a"
-            for v in self.retracts(X_WB, qb):
-                yield v, "b"
-            for v in self._sample_vias(qa, qb, rng, self.options.via_samples):
-                if scene.collision_free(X_WB, v):
-                    yield v, "ab"
+            yield from ((v, "a") for v in retracts_a)
+            yield from ((v, "b") for v in retracts_b)
+            yield from ((v, "ab") for v in self._free_vias(X_WB, qa, qb, rng))
 
         for v, side in stream():
             if time.process_time() > stop:
