@@ -78,7 +78,8 @@ def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_rea
     except DrakeBpoError as e:
         rep.fail(f"robot: {e}")
         return rep
-    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step), fixed_base=X_WB)
+    # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
+    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0), fixed_base=X_WB)
     lim = scene.limits
     t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
     n = scene.num_joints
@@ -205,17 +206,15 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
 
 
 def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
-    checker = scene.checker
-    full = [scene.full_q(None, qk) for qk in q]
     try:
-        free = checker.CheckConfigsCollisionFree(full)
+        free = scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q])
     except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
         free = [scene.collision_free(None, qk) for qk in q]
     bad = [k for k, f in enumerate(free) if not f]
     for k in bad[:max_reasons]:
         rep.fail(f"collision: the robot collides (or cannot be checked) at t = {t[k]:.3f} s")
     edges = 0
-    for k in range(len(full) - 1):
+    for k in range(len(q) - 1):
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
