@@ -150,7 +150,8 @@ def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, 
     return np.clip(q + dq, lim.q_lower, lim.q_upper), X_WT, e
 
 
-def _angular_distance(a: np.ndarray, b: np.ndarray) -> float:
+def angular_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest joint difference between a and b modulo 2π [rad]."""
     d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
     return float(d.max())
 
@@ -234,7 +235,7 @@ class GoalIK:
         colliding: list[tuple[float, np.ndarray]] = []
 
         def new(q: np.ndarray) -> bool:
-            return not any(_angular_distance(q, s) < opt.distinct for s in res.solutions)
+            return not any(angular_distance(q, s) < opt.distinct for s in res.solutions)
 
         k = 0
         while k < len(starts) + opt.restarts + (opt.extra_restarts if colliding and not res.solutions else 0):

@@ -198,6 +198,14 @@ class TaskSolver:
         d, robot = clearance.distances(), clearance.robot_indices()
         return not any(d[k] < 0 and robot[k] in self._base_bodies for k in range(len(d)))
 
+    def cheap_reject(self, X_WB: RigidTransform) -> str:
+        """The reach stage: '' when every goal passes the reach tests from X_WB and the pedestal is
+        clear of obstacles, else the reason (~0.03 ms)."""
+        why = self.reachable(X_WB)
+        if not why and self.task.obstacles and not self.pedestal_free(X_WB):
+            why = "the robot's base collides with an obstacle"
+        return why
+
     # ---- the pipeline --------------------------------------------------------------------------------
     def evaluate(self, X_WB: RigidTransform, rng: np.random.Generator | None = None,
                  deadline: float | None = None) -> Result:
@@ -226,9 +234,7 @@ class TaskSolver:
             return done("base", "base pose outside the basePlacement box")
         times["base"] = time.process_time() - t0
         t0 = time.process_time()
-        why = self.reachable(X_WB)
-        if not why and self.task.obstacles and not self.pedestal_free(X_WB):
-            why = "the robot's base collides with an obstacle"
+        why = self.cheap_reject(X_WB)
         times["reach"] = time.process_time() - t0
         if why:
             return done("reach", why)

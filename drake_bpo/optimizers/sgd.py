@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RigidTransform
 
-from drake_bpo.ik import dls_step
+from drake_bpo.ik import angular_distance, dls_step
 from drake_bpo.optimizers.base import Optimizer, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
@@ -152,7 +152,7 @@ class AdamSGD(Optimizer):
 
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
         """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
-        random starts (distinct by 0.3 rad). With ``screen_collisions``, only collision-free ones are
+        random starts (distinct as the solver's IK counts it, 0.3 rad by default). With ``screen_collisions``, only collision-free ones are
         kept (checker paddings, ~20 µs a check), and None says some goal has none: the solver's
         collision-free IK would most likely fail there too, at ~0.3 s."""
         lim = self.scene.limits
@@ -163,7 +163,7 @@ class AdamSGD(Optimizer):
             found = [qs[i].copy()]
             for _ in range(int(self.params["extra_postures"])):
                 q, ok = self.ik_steps(X_WB, goal, self.rng.uniform(lo, hi), self.params["local_ik_iter"])
-                if ok and all(np.abs((q - s + math.pi) % (2 * math.pi) - math.pi).max() > 0.3 for s in found):
+                if ok and all(angular_distance(q, s) > self.solver.ik.options.distinct for s in found):
                     found.append(q)
             if screen:
                 found = [q for q in found if self.scene.collision_free(X_WB, q)]
@@ -213,7 +213,7 @@ class AdamSGD(Optimizer):
         x = self.space.sample(self.rng)
         for _ in range(int(self.params["start_tries"]) - 1):
             X_WB = self.space.to_pose(x)
-            if not self.solver.reachable(X_WB) and (not self.solver.task.obstacles or self.solver.pedestal_free(X_WB)):
+            if not self.solver.cheap_reject(X_WB):
                 break
             x = self.space.sample(self.rng)
         return x
