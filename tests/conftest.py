@@ -44,19 +44,32 @@ def box_task_dict(boxes: list[tuple[tuple[float, float, float], tuple[float, flo
     }
 
 
+def first_pose(solver, rng, accept, tries: int = 400, what: str = "successful"):
+    """(X_WB, result): the first of ``tries`` uniform base positions of the solver's task box whose
+    evaluation ``accept(result)`` takes; fails the test when there is none."""
+    from pydrake.math import RigidTransform
+
+    lo, hi = solver.task.base.position_bounds()
+    for _ in range(tries):
+        X_WB = RigidTransform(rng.uniform(lo, hi))
+        result = solver.evaluate(X_WB)
+        if accept(result):
+            return X_WB, result
+    pytest.fail(f"no {what} base pose among {tries} random ones on {solver.task.id}")
+
+
+def ik_feasible(result) -> bool:
+    """The evaluation got past collision-free IK (motion was attempted)."""
+    return result.stage in ("motion", "timing", "done")
+
+
 def first_success(task, seed: int = 3, tries: int = 400):
     """(solver, result): a TaskSolver on ``task`` and its first success among seeded uniform base
     positions of the task's box; fails the test when there is none."""
     import numpy as np
-    from pydrake.math import RigidTransform
 
     from drake_bpo.solver import TaskSolver
 
     solver = TaskSolver(task, seed=seed)
-    rng = np.random.default_rng(seed)
-    lo, hi = task.base.position_bounds()
-    for _ in range(tries):
-        result = solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
-        if result.success:
-            return solver, result
-    pytest.fail(f"no successful base pose among {tries} random ones on {task.id}")
+    _, result = first_pose(solver, np.random.default_rng(seed), lambda r: r.success, tries)
+    return solver, result

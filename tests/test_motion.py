@@ -12,7 +12,7 @@ from drake_bpo.generate import example_task_path
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from drake_bpo.validate import validate
-from tests.conftest import SIMPLE, needs_bpo24
+from tests.conftest import SIMPLE, first_pose, ik_feasible, needs_bpo24
 
 
 @pytest.fixture(scope="module")
@@ -21,15 +21,10 @@ def example():
     return task, TaskSolver(task, seed=5)
 
 
-def feasible_ik(solver, rng, tries=300):
+def feasible_ik(solver, rng):
     """A base pose (world) and the IK solutions per goal of the first random pose whose IK succeeds."""
-    lo, hi = solver.task.base.position_bounds()
-    for _ in range(tries):
-        X_WB = RigidTransform(rng.uniform(lo, hi))
-        r = solver.evaluate(X_WB)
-        if r.stage in ("motion", "timing", "done"):
-            return X_WB, r.ik_solutions
-    pytest.fail("no IK-feasible base pose found")
+    X_WB, result = first_pose(solver, rng, ik_feasible, tries=300, what="IK-feasible")
+    return X_WB, result.ik_solutions
 
 
 def test_the_coarse_screen_agrees_with_the_full_edge_check(example):

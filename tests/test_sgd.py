@@ -12,6 +12,7 @@ from drake_bpo.optimizers.sgd import delta_and_gradient, pose_distance
 from drake_bpo.solver import TaskSolver
 from drake_bpo.space import make_space
 from drake_bpo.task import load_task
+from tests.conftest import first_pose, ik_feasible
 
 
 @pytest.fixture(scope="module")
@@ -73,13 +74,7 @@ def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
     with a stall rule converged for 38% on the tuning tasks; clipped ones for 96%)."""
     opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=3, solver=solver)
     rng = np.random.default_rng(3)
-    lo, hi = solver.task.base.position_bounds()
-    for _ in range(300):
-        X_WB = RigidTransform(rng.uniform(lo, hi))
-        if solver.evaluate(X_WB).stage in ("motion", "timing", "done"):
-            break
-    else:
-        pytest.fail("no IK-feasible base found")
+    X_WB, _ = first_pose(solver, rng, ik_feasible, tries=300, what="IK-feasible")
     lim = solver.scene.limits
     results = [opt.ik_steps(X_WB, g, rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi)), 33)[1]
                for g in solver.goals for _ in range(10)]
