@@ -400,3 +400,26 @@ def test_bo_batch_strategy_fits_once_per_batch():
     # batches of 2: no model before the 3 initial points are told; then one fit per completed batch
     a, b = models[3], models[5]
     assert models == [None, None, None, a, a, b, b] and a is not None and a != b
+
+
+@pytest.mark.parametrize("name,key,value", [(n, k, v) for n, cases in INVALID.items() for k, v in cases[:3]]
+                         + [("sgd", "extra_postures", "many"), ("ga", "no_such_knob", 1)])
+def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, value):
+    import yaml
+
+    from drake_bpo.errors import InputError
+    from drake_bpo.optimizers.run import load_params
+
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump({key: value}))
+    with pytest.raises(InputError) as err:
+        load_params(path, name)
+    assert str(path) in str(err.value) and key in str(err.value)
+
+
+def test_a_good_params_file_passes_its_values_through(tmp_path):
+    from drake_bpo.optimizers.run import load_params
+
+    path = tmp_path / "params.yaml"
+    path.write_text("lr: 0.1\nextra_postures: 1\nscreen_collisions: false\n")
+    assert load_params(path, "sgd") == {"lr": 0.1, "extra_postures": 1, "screen_collisions": False}

@@ -33,10 +33,36 @@ def load_params(path: Path | None, optimizer: str) -> dict[str, Any]:
     if "params" in data and isinstance(data["params"], dict):
         if data.get("optimizer", optimizer) != optimizer:
             raise InputError(path, "optimizer", f"the file holds parameters for {data['optimizer']!r}, not {optimizer!r}")
-        return dict(data["params"])
-    if optimizer in data and isinstance(data[optimizer], dict):
-        return dict(data[optimizer])
-    return dict(data)
+        params = dict(data["params"])
+    elif optimizer in data and isinstance(data[optimizer], dict):
+        params = dict(data[optimizer])
+    else:
+        params = dict(data)
+    _check_params(path, optimizer, params)
+    return params
+
+
+def _check_params(path: Path, optimizer: str, params: dict[str, Any]) -> None:
+    """Let the optimizer's own constructor judge each key and value (unknown keys included; it checks
+    them before it uses a solver), one key at a time so that the error names the field."""
+    import math
+
+    import numpy as np
+    from pydrake.math import RigidTransform
+
+    from drake_bpo.optimizers.base import optimizer_class
+    from drake_bpo.space import Space
+
+    cls = optimizer_class(optimizer)
+    space = Space("xyz_rotvec", np.full(6, -math.pi), np.full(6, math.pi), RigidTransform())
+    for key, value in params.items():
+        try:
+            opt = cls(space, 0, None, **{key: value})
+        except (ValueError, TypeError) as e:
+            raise InputError(path, key, str(e)) from None
+        close = getattr(opt, "close", None)
+        if close:
+            close()
 
 
 class TraceWriter:
