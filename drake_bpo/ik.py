@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,11 +67,13 @@ class IKOptions:
 
 @dataclass
 class GoalIKResult:
-    """Solutions for one goal. ``pose_found`` says whether pose-only IK ever succeeded."""
+    """Solutions for one goal. ``pose_found`` says whether pose-only IK ever succeeded; ``offered``
+    counts the solutions taken from :meth:`GoalIK.offer`; ``attempts`` the SNOPT pose solves."""
 
     solutions: list[np.ndarray] = field(default_factory=list)
     pose_found: bool = False
     attempts: int = 0
+    offered: int = 0
     clearance_solves: int = 0
     reason: str = ""
     pose_seconds: float = 0.0
@@ -125,6 +128,14 @@ class _Program:
             return None
         return result.GetSolution(self.arm_vars)
 
+    def accepts(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
+        """True when the arm configuration q [rad] at base X_WB satisfies every constraint of this
+        program (within 1e-6), i.e. it is an answer SNOPT could have returned (~0.04 ms)."""
+        b = self.scene.base_coordinates(X_WB) if self.base_binding is not None else None
+        if b is not None:
+            self.base_binding.evaluator().set_bounds(b, b)
+        return bool(self.prog.CheckSatisfied(self.prog.GetAllConstraints(), self.scene.full_q(X_WB, q), 1e-6))
+
 
 def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, X_WG: RigidTransform,
              damping: float, max_step: float = math.inf) -> tuple[np.ndarray, RigidTransform, np.ndarray]:
@@ -172,6 +183,7 @@ class GoalIK:
         self._pose: dict[int, _Program] = {}
         self._clear: dict[int, _Program] = {}
         self.warm: dict[int, list[np.ndarray]] = {}
+        self._offered: dict[int, tuple[RigidTransform | None, list[np.ndarray]]] = {}
         lim = scene.limits
         self._lo = np.maximum(lim.q_lower, -math.pi)
         self._hi = np.minimum(lim.q_upper, math.pi)
@@ -182,6 +194,44 @@ class GoalIK:
         if i not in cache:
             cache[i] = _Program(self.scene, self.goals[i], self.options, clearance)
         return cache[i]
+
+    def accepts(self, i: int, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
+        """True when q [rad] at base X_WB puts the TCP where goal i's pose-only program aims (inside
+        ``tolerance_fraction`` of the goal's tolerance, joint limits): see :meth:`offer`."""
+        return self._program(i, False).accepts(X_WB, q)
+
+    def offer(self, i: int, X_WB: RigidTransform | None, answers: list[np.ndarray]) -> None:
+        """Hand the next :meth:`solve_goal` of goal i at this base pose configurations [rad] found
+        elsewhere (an optimizer's own IK). Those the pose-only program :meth:`accepts`, that are
+        distinct and pass :meth:`check` become solutions without a SNOPT solve; when at least one
+        does, the search ends there. An offer for another base pose is ignored; it is used once."""
+        self._offered[i] = (X_WB, [np.asarray(q, float).copy() for q in answers])
+
+    def forget(self) -> None:
+        """Drop the warm starts of earlier calls and any pending offers (a fresh start, e.g. per run)."""
+        self.warm.clear()
+        self._offered.clear()
+
+    def _take_offered(self, i: int, X_WB: RigidTransform | None, res: GoalIKResult,
+                      new: Callable[[np.ndarray], bool]) -> list[np.ndarray]:
+        """Judge the pending offer for goal i (see :meth:`offer`): accepted answers go to res; returns
+        the offered configurations (warm starts should none be accepted)."""
+        X_offer, answers = self._offered.pop(i, (None, []))
+        same = X_offer is None if X_WB is None else (X_offer is not None and X_offer.IsNearlyEqualTo(X_WB, 1e-12))
+        if not answers or not same:
+            return []
+        prog = self._program(i, False)
+        for q in answers:
+            if len(res.solutions) >= self.options.max_solutions:
+                break
+            if not prog.accepts(X_WB, q) or not new(q):
+                continue
+            res.pose_found = True
+            why, _ = self.check(X_WB, q)
+            if not why:
+                res.solutions.append(q)
+                res.offered += 1
+        return answers
 
     def torque_ok(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         tau = self.scene.gravity_torque(X_WB, q)
@@ -219,7 +269,9 @@ class GoalIK:
                    deadline: float | None = None) -> GoalIKResult:
         """Search distinct collision-free IK solutions of goal i at base X_WB.
 
-        Phase 1, pose-only IK (about 2 ms a solve) from the warm starts of earlier calls for this goal,
+        Phase 0, the configurations offered for this base (:meth:`offer`): when one is accepted, the
+        search ends there. Phase 1, pose-only IK (about 2 ms a solve) from the offered configurations and
+        the warm starts of earlier calls for this goal,
         then from uniform random configurations; answers clear of collisions by the margin (and within
         the static torque limits) are kept. Phase 2, only while fewer than ``min_solutions`` were kept:
         the clearance program (about 30 ms a solve) from the colliding answers, closest to free first.
@@ -230,12 +282,19 @@ class GoalIK:
         stop = time.process_time() + opt.time_per_goal
         if deadline is not None:
             stop = min(stop, deadline)
-        starts = list(self.warm.get(i, []))
-        pose_prog = self._program(i, False)
         colliding: list[tuple[float, np.ndarray]] = []
 
         def new(q: np.ndarray) -> bool:
             return not any(angular_distance(q, s) < opt.distinct for s in res.solutions)
+
+        t0 = time.process_time()
+        offered = self._take_offered(i, X_WB, res, new)
+        res.pose_seconds += time.process_time() - t0
+        if res.solutions:
+            self.warm[i] = [s.copy() for s in res.solutions]
+            return res
+        starts = offered + list(self.warm.get(i, []))
+        pose_prog = self._program(i, False)
 
         k = 0
         while k < len(starts) + opt.restarts + (opt.extra_restarts if colliding and not res.solutions else 0):

@@ -308,3 +308,21 @@ def test_cycle_with_toppra_segment(scene, X_WB):
     assert np.allclose(qm, goals, atol=1e-9) and np.allclose(dqm, 0.0, atol=1e-12)
     # continuity across the whole sampled cycle: no jumps in q larger than v_max · step
     assert np.all(np.abs(np.diff(cyc.q, axis=0)) <= scene.limits.v_max * 0.01 * (1 + 1e-3))
+
+
+def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
+    """τ = M(q) q̈ + C(q, q̇) q̇ − g(q), formed term by term with Drake, at moving samples."""
+    rng = np.random.default_rng(11)
+    q, dq, ddq = rng.uniform(-2, 2, (4, 6)), rng.uniform(-1.5, 1.5, (4, 6)), rng.uniform(-4, 4, (4, 6))
+    tau = tm.inverse_dynamics(scene, X_WB, q, dq, ddq)
+    plant, ctx = scene.plant, scene.plant.CreateDefaultContext()
+    arm = scene.arm_v_index
+    for i in range(len(q)):
+        plant.SetPositions(ctx, scene.full_q(X_WB, q[i]))
+        v, vd = np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
+        v[arm], vd[arm] = dq[i], ddq[i]
+        plant.SetVelocities(ctx, v)
+        expected = plant.CalcMassMatrix(ctx) @ vd + plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        np.testing.assert_allclose(tau[i], expected[arm], atol=1e-9)
+    # the velocity terms matter at these speeds: a gravity-only answer would differ
+    assert np.max(np.abs(tau - tm.inverse_dynamics(scene, X_WB, q, 0 * dq, ddq))) > 1e-2

@@ -95,15 +95,22 @@ class AdamSGD(Optimizer):
     a descent starts at the first of up to this many uniform samples that passes the solver's cheap
     reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start),
     ``extra_postures`` (further DLS postures per goal handed to the solver's IK), ``screen_collisions``
-    (drop descents with no collision-free posture for some goal) and ``descents_per_ask``. With
-    ``start_tries=1, extra_postures=0, screen_collisions=False, descents_per_ask=1`` it is the study's
-    plain variant."""
+    (drop descents with no collision-free posture for some goal), ``descents_per_ask`` and
+    ``offer_postures`` (the postures become the solver's IK answers when its pose program accepts them,
+    else they are only its first starts). With ``start_tries=1, extra_postures=0,
+    screen_collisions=False, descents_per_ask=1, offer_postures=False`` it is the study's plain variant."""
 
     name = "sgd"
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
                 "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
-                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4}
+                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4,
+                "offer_postures": True}
+    #: the hyperparameters that make the study's plain variant
+    PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1,
+             "offer_postures": False}
+    #: DLS steps that may follow convergence to bring a posture inside the IK's shrunk tolerance
+    SETTLE_STEPS = 5
 
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
@@ -119,8 +126,9 @@ class AdamSGD(Optimizer):
                 raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
         if int(p["extra_postures"]) < 0:
             raise ValueError(f"sgd: extra_postures must be at least 0, but got {p['extra_postures']!r}")
-        if not isinstance(p["screen_collisions"], (bool, np.bool_)):
-            raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
+        for key in ("screen_collisions", "offer_postures"):
+            if not isinstance(p[key], (bool, np.bool_)):
+                raise ValueError(f"sgd: {key} must be true or false, but got {p[key]!r}")
         self.scene = solver.scene if solver is not None else None
         self.goals = list(solver.goals) if solver is not None else []
         self._ctx = self.scene.diagram.CreateDefaultContext() if self.scene is not None else None
@@ -149,6 +157,20 @@ class AdamSGD(Optimizer):
             q = q_next
         _, X_WT = self._tcp(X_WB, q)
         return q, bool(tol.contains(goal.X_WG, X_WT))
+
+    def settle(self, i: int, X_WB: RigidTransform, q: np.ndarray) -> np.ndarray | None:
+        """q after at most ``SETTLE_STEPS`` more DLS steps toward goal i, once the solver's pose-only IK
+        program accepts it (TCP inside half the tolerance: the descent stops at the full tolerance);
+        None when it does not get there. Near a solution each step cuts the error by orders of
+        magnitude, so one or two steps (~0.06 ms each) usually do."""
+        ik, goal = self.solver.ik, self.goals[i]
+        for k in range(self.SETTLE_STEPS + 1):
+            if ik.accepts(i, X_WB, q):
+                return q
+            if k < self.SETTLE_STEPS:
+                q = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, self.params["damping"],
+                             self.params["max_ik_step"])[0]
+        return None
 
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
         """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
@@ -222,7 +244,10 @@ class AdamSGD(Optimizer):
         """The next candidate: the end of a descent whose IK converged for every goal (and, with
         ``screen_collisions``, has a collision-free posture per goal), after at most
         ``descents_per_ask`` descents; the last descent's end otherwise. The postures found become the
-        solver's first IK starts for the candidate."""
+        solver's first IK starts for the candidate and, with ``offer_postures``, its IK answers
+        (:meth:`GoalIK.offer`): the solver then checks them (margin, torque) instead of solving again,
+        which saves most of the IK stage (measured in ``studies/bench_optimizers.py``'s first-success
+        column)."""
         for _ in range(int(self.params["descents_per_ask"])):
             x, qs = self.descend()
             if qs is None:
@@ -231,7 +256,10 @@ class AdamSGD(Optimizer):
             found = self.postures(X_WB, qs)
             if found is None:
                 continue
+            ik = self.solver.ik
             for i, starts in enumerate(found):
-                self.solver.ik.warm[i] = starts
+                ik.warm[i] = starts
+                if self.params["offer_postures"]:
+                    ik.offer(i, X_WB, [q for q in (self.settle(i, X_WB, s) for s in starts) if q is not None])
             return x
         return x

@@ -154,7 +154,7 @@ class SolveEvaluator:
     hyperparameters, its budget ``budget_s`` [s] of CPU time.
 
     The task's solver is shared across trials (see :func:`task_solver`); before each run its IK warm
-    starts are cleared and its random generator is reseeded, so every run starts from the same state
+    starts and pending offers are cleared (``GoalIK.forget``) and its random generator is reseeded, so every run starts from the same state
     and trials stay independent of each other and of their order."""
 
     def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
@@ -167,7 +167,7 @@ class SolveEvaluator:
         from drake_bpo.optimizers.run import solve_task
 
         task, solver = task_solver(path, self.failure_cost)
-        solver.ik.warm.clear()
+        solver.ik.forget()
         solver.rng = np.random.default_rng(self.seed)
         result, _ = solve_task(task, self.optimizer, self.space, self.budget_s, self.seed,
                                failure_cost=self.failure_cost, params=params, solver=solver)
