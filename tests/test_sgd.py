@@ -96,15 +96,18 @@ def test_ask_offers_its_postures_to_the_solver_ik(solver):
             assert goal.contains(solver.scene.tcp_pose(X_WB, q)) and solver.ik.check(X_WB, q)[0] == ""
 
 
-def test_postures_are_distinct_collision_free_and_as_many_as_the_ik_keeps(solver):
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=9, solver=solver)
-    x, qs = None, None
-    for _ in range(20):
+def converged_descent(opt, tries: int = 20):
+    """(X_WB, per-goal configurations) of the first of ``tries`` descents whose IK converged."""
+    for _ in range(tries):
         x, qs = opt.descend()
         if qs is not None:
-            break
-    assert qs is not None, "no descent converged in 20 tries"
-    X_WB = opt.space.to_pose(x)
+            return opt.space.to_pose(x), qs
+    pytest.fail(f"no descent converged in {tries} tries")
+
+
+def test_postures_are_distinct_collision_free_and_as_many_as_the_ik_keeps(solver):
+    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=9, solver=solver)
+    X_WB, qs = converged_descent(opt)
     found = opt.postures(X_WB, qs)
     assert found is not None and len(found) == len(solver.goals)
     keep, distinct = solver.ik.options.max_solutions, solver.ik.options.distinct
@@ -118,13 +121,7 @@ def test_postures_are_distinct_collision_free_and_as_many_as_the_ik_keeps(solver
 
 def test_settle_brings_a_converged_posture_inside_the_shrunk_tolerance(solver):
     opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=6, solver=solver)
-    x, qs = None, None
-    for _ in range(20):
-        x, qs = opt.descend()
-        if qs is not None:
-            break
-    assert qs is not None, "no descent converged in 20 tries"
-    X_WB = opt.space.to_pose(x)
+    X_WB, qs = converged_descent(opt)
     for i, goal in enumerate(solver.goals):
         q = opt.settle(i, X_WB, qs[i])
         assert q is not None and solver.ik.accepts(i, X_WB, q)
