@@ -203,9 +203,8 @@ class GoalIK:
     def offer(self, i: int, X_WB: RigidTransform | None, answers: list[np.ndarray]) -> None:
         """Hand the next :meth:`solve_goal` of goal i at this base pose configurations [rad] found
         elsewhere (an optimizer's own IK). Those the pose-only program :meth:`accepts`, that are
-        distinct and pass :meth:`check` become solutions without a SNOPT solve, the others starts;
-        the search then only looks for the solutions still missing (none once ``max_solutions`` were
-        offered). An offer for another base pose is ignored; it is used once."""
+        distinct and pass :meth:`check` become solutions without a SNOPT solve; when at least one
+        does, the search ends there. An offer for another base pose is ignored; it is used once."""
         self._offered[i] = (X_WB, [np.asarray(q, float).copy() for q in answers])
 
     def forget(self) -> None:
@@ -216,27 +215,23 @@ class GoalIK:
     def _take_offered(self, i: int, X_WB: RigidTransform | None, res: GoalIKResult,
                       new: Callable[[np.ndarray], bool]) -> list[np.ndarray]:
         """Judge the pending offer for goal i (see :meth:`offer`): accepted answers go to res; returns
-        the offered configurations it did not take (starts for the search that follows)."""
+        the offered configurations (warm starts should none be accepted)."""
         X_offer, answers = self._offered.pop(i, (None, []))
         same = X_offer is None if X_WB is None else (X_offer is not None and X_offer.IsNearlyEqualTo(X_WB, 1e-12))
         if not answers or not same:
             return []
         prog = self._program(i, False)
-        rejected = []
         for q in answers:
             if len(res.solutions) >= self.options.max_solutions:
                 break
-            if not prog.accepts(X_WB, q):
-                rejected.append(q)
-                continue
-            if not new(q):
+            if not prog.accepts(X_WB, q) or not new(q):
                 continue
             res.pose_found = True
             why, _ = self.check(X_WB, q)
             if not why:
                 res.solutions.append(q)
                 res.offered += 1
-        return rejected
+        return answers
 
     def torque_ok(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         tau = self.scene.gravity_torque(X_WB, q)
@@ -274,8 +269,8 @@ class GoalIK:
                    deadline: float | None = None) -> GoalIKResult:
         """Search distinct collision-free IK solutions of goal i at base X_WB.
 
-        Phase 0, the configurations offered for this base (:meth:`offer`) that pass are solutions
-        found. Phase 1, pose-only IK (about 2 ms a solve) from the offered configurations not taken and
+        Phase 0, the configurations offered for this base (:meth:`offer`): when one is accepted, the
+        search ends there. Phase 1, pose-only IK (about 2 ms a solve) from the offered configurations and
         the warm starts of earlier calls for this goal,
         then from uniform random configurations; answers clear of collisions by the margin (and within
         the static torque limits) are kept. Phase 2, only while fewer than ``min_solutions`` were kept:
@@ -293,9 +288,12 @@ class GoalIK:
             return not any(angular_distance(q, s) < opt.distinct for s in res.solutions)
 
         t0 = time.process_time()
-        rejected = self._take_offered(i, X_WB, res, new)
+        offered = self._take_offered(i, X_WB, res, new)
         res.pose_seconds += time.process_time() - t0
-        starts = rejected + list(self.warm.get(i, []))
+        if res.solutions:
+            self.warm[i] = [s.copy() for s in res.solutions]
+            return res
+        starts = offered + list(self.warm.get(i, []))
         pose_prog = self._program(i, False)
 
         k = 0

@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.ik import GoalIK, IKOptions, angular_distance
+from drake_bpo.ik import angular_distance
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from tests.conftest import first_pose, ik_feasible
@@ -35,24 +35,17 @@ def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible):
             assert all(angular_distance(q, p) >= ik.options.distinct for p in r.solutions[:k])
 
 
-def test_offered_answers_are_solutions_and_the_search_looks_only_for_the_rest(feasible):
+def test_an_accepted_offer_replaces_the_search_once(feasible):
     solver, X_WB, sols = feasible
-    q = sols[0][0]
-    # with room for one solution, an accepted offer is the whole answer: no SNOPT solve
-    one = GoalIK(solver.scene, IKOptions(max_solutions=1))
-    one.offer(0, X_WB, [q, q + 1e-4])  # the second is the same posture: not distinct
-    r = one.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert (r.offered, r.attempts, len(r.solutions)) == (1, 0, 1)
-    np.testing.assert_array_equal(r.solutions[0], q)
-    again = one.solve_goal(0, X_WB, np.random.default_rng(0))  # an offer is used once
-    assert again.offered == 0 and again.attempts >= 1
-    # with room for more, the offered answer comes first and SNOPT searches for the others
     ik = solver.ik
     ik.forget()
-    ik.offer(0, X_WB, [q])
+    q = sols[0][0]
+    ik.offer(0, X_WB, [q, q + 1e-4])  # the second is the same posture: not distinct
     r = ik.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert r.offered == 1 and r.attempts >= 1
+    assert (r.offered, r.attempts, len(r.solutions)) == (1, 0, 1)
     np.testing.assert_array_equal(r.solutions[0], q)
+    again = ik.solve_goal(0, X_WB, np.random.default_rng(0))
+    assert again.offered == 0 and again.attempts >= 1
 
 
 def test_an_offer_off_the_goal_or_for_another_base_is_not_taken(feasible):

@@ -82,46 +82,34 @@ def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
     assert np.mean(results) >= 0.6, np.mean(results)
 
 
-def test_ask_offers_its_postures_to_the_solver_ik(solver):
+def test_ask_hands_collision_free_postures_to_the_solver_ik(solver):
     opt = make_optimizer("sgd", make_space("xyz_rotvec", solver.task), seed=5, solver=solver)
     solver.ik.forget()
-    X_WB = opt.space.to_pose(opt.ask())
-    assert opt.converged >= 1
-    # the solver's IK takes settled postures as answers, each inside the goal and clear by the margin
+    x = opt.ask()
+    X_WB = opt.space.to_pose(x)
+    assert opt.converged >= 1 and set(solver.ik.warm) == set(range(len(solver.goals)))
+    for i, goal in enumerate(solver.goals):
+        for q in solver.ik.warm[i]:
+            assert goal.tolerance.contains(goal.X_WG, solver.scene.tcp_pose(X_WB, q))
+            assert solver.scene.collision_free(X_WB, q)
+    # the settled postures are offered: the solver's IK takes them without solving again
     rng = np.random.default_rng(0)
     for i, goal in enumerate(solver.goals):
         r = solver.ik.solve_goal(i, X_WB, rng)
-        assert r.offered >= 1, (i, r.reason)
+        assert r.offered >= 1 and r.attempts == 0, (i, r.reason)
         for q in r.solutions:
             assert goal.contains(solver.scene.tcp_pose(X_WB, q)) and solver.ik.check(X_WB, q)[0] == ""
 
 
-def converged_descent(opt, tries: int = 20):
-    """(X_WB, per-goal configurations) of the first of ``tries`` descents whose IK converged."""
-    for _ in range(tries):
-        x, qs = opt.descend()
-        if qs is not None:
-            return opt.space.to_pose(x), qs
-    pytest.fail(f"no descent converged in {tries} tries")
-
-
-def test_postures_are_distinct_collision_free_and_as_many_as_the_ik_keeps(solver):
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=9, solver=solver)
-    X_WB, qs = converged_descent(opt)
-    found = opt.postures(X_WB, qs)
-    assert found is not None and len(found) == len(solver.goals)
-    keep, distinct = solver.ik.options.max_solutions, solver.ik.options.distinct
-    for i, (goal, postures) in enumerate(zip(solver.goals, found)):
-        assert 1 <= len(postures) <= keep
-        for k, q in enumerate(postures):
-            assert goal.contains(solver.scene.tcp_pose(X_WB, q)) and solver.scene.collision_free(X_WB, q)
-            assert all(angular_distance(q, p) > distinct for p in postures[:k])
-    assert sum(len(p) for p in found) > len(found)  # DLS from random starts found more than the descent's
-
-
 def test_settle_brings_a_converged_posture_inside_the_shrunk_tolerance(solver):
     opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=6, solver=solver)
-    X_WB, qs = converged_descent(opt)
+    x, qs = None, None
+    for _ in range(20):
+        x, qs = opt.descend()
+        if qs is not None:
+            break
+    assert qs is not None, "no descent converged in 20 tries"
+    X_WB = opt.space.to_pose(x)
     for i, goal in enumerate(solver.goals):
         q = opt.settle(i, X_WB, qs[i])
         assert q is not None and solver.ik.accepts(i, X_WB, q)

@@ -99,8 +99,7 @@ class AdamSGD(Optimizer):
     the largest joint move of one IK step [rad], ``start_tries``:
     a descent starts at the first of up to this many uniform samples that passes the solver's cheap
     reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start),
-    ``extra_postures`` (at most this many DLS tries per goal for further postures handed to the
-    solver's IK), ``screen_collisions``
+    ``extra_postures`` (further DLS postures per goal handed to the solver's IK), ``screen_collisions``
     (drop descents with no collision-free posture for some goal), ``descents_per_ask`` and
     ``offer_postures`` (the postures become the solver's IK answers when its pose program accepts them,
     else they are only its first starts). With ``start_tries=1, extra_postures=0,
@@ -110,7 +109,7 @@ class AdamSGD(Optimizer):
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
                 "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
-                "extra_postures": 6, "screen_collisions": True, "descents_per_ask": 4,
+                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4,
                 "offer_postures": True}
     #: the hyperparameters that make the study's plain variant
     PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1,
@@ -179,34 +178,24 @@ class AdamSGD(Optimizer):
         return None
 
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
-        """Per goal, the descent's configuration and more reached by DLS from random starts (at most
-        ``extra_postures`` tries), until there are as many as the solver's IK keeps
-        (``max_solutions``), distinct as it counts them (0.3 rad by default). With
-        ``screen_collisions`` only collision-free ones count (checker paddings, ~0.08 ms a check), and
-        None says some goal has none: the solver's collision-free IK would most likely fail there
-        too, at ~0.3 s."""
+        """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
+        random starts (distinct as the solver's IK counts it, 0.3 rad by default). With ``screen_collisions``, only collision-free ones are
+        kept (checker paddings, ~20 µs a check), and None says some goal has none: the solver's
+        collision-free IK would most likely fail there too, at ~0.3 s."""
         lim = self.scene.limits
         lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
         screen = bool(self.params["screen_collisions"])
-        ik_options = self.solver.ik.options
         out = []
         for i, goal in enumerate(self.goals):
-            found: list[np.ndarray] = []
-
-            def consider(q: np.ndarray) -> None:
-                if all(angular_distance(q, s) > ik_options.distinct for s in found) and (
-                        not screen or self.scene.collision_free(X_WB, q)):
-                    found.append(q)
-
-            consider(qs[i].copy())
+            found = [qs[i].copy()]
             for _ in range(int(self.params["extra_postures"])):
-                if len(found) >= ik_options.max_solutions:
-                    break
                 q, ok = self.ik_steps(X_WB, goal, self.rng.uniform(lo, hi), self.params["local_ik_iter"])
-                if ok:
-                    consider(q)
-            if screen and not found:
-                return None
+                if ok and all(angular_distance(q, s) > self.solver.ik.options.distinct for s in found):
+                    found.append(q)
+            if screen:
+                found = [q for q in found if self.scene.collision_free(X_WB, q)]
+                if not found:
+                    return None
             out.append(found)
         return out
 
@@ -259,11 +248,11 @@ class AdamSGD(Optimizer):
     def ask(self) -> np.ndarray:
         """The next candidate: the end of a descent whose IK converged for every goal (and, with
         ``screen_collisions``, has a collision-free posture per goal), after at most
-        ``descents_per_ask`` descents; the last descent's end otherwise. With ``offer_postures`` the
-        postures found are offered to the solver's IK as answers (:meth:`GoalIK.offer`, each settled
-        inside the IK's tolerance first): it checks them (margin, torque) instead of solving again and
-        searches only for what is missing, which saves most of the IK stage (see
-        ``studies/profile_first_success.py``). Without, they are its first IK starts."""
+        ``descents_per_ask`` descents; the last descent's end otherwise. The postures found become the
+        solver's first IK starts for the candidate and, with ``offer_postures``, its IK answers
+        (:meth:`GoalIK.offer`): the solver then checks them (margin, torque) instead of solving again,
+        which saves most of the IK stage (measured in ``studies/bench_optimizers.py``'s first-success
+        column)."""
         for _ in range(int(self.params["descents_per_ask"])):
             x, qs = self.descend()
             if qs is None:
@@ -274,10 +263,8 @@ class AdamSGD(Optimizer):
                 continue
             ik = self.solver.ik
             for i, starts in enumerate(found):
+                ik.warm[i] = starts
                 if self.params["offer_postures"]:
-                    settled = [self.settle(i, X_WB, q) for q in starts]
-                    ik.offer(i, X_WB, [q if s is None else s for q, s in zip(starts, settled)])
-                else:
-                    ik.warm[i] = starts
+                    ik.offer(i, X_WB, [q for q in (self.settle(i, X_WB, s) for s in starts) if q is not None])
             return x
         return x
