@@ -114,11 +114,15 @@ class _Program:
         self.prog.SetSolverOption(self.solver.solver_id(), "Major iterations limit", options.major_iterations)
         self.q_all = q
 
+    def _pin_base(self, X_WB: RigidTransform | None) -> None:
+        """Bound the virtual base coordinates to X_WB (nothing to do on a fixed-base scene)."""
+        if self.base_binding is not None:
+            b = self.scene.base_coordinates(X_WB)
+            self.base_binding.evaluator().set_bounds(b, b)
+
     def solve(self, X_WB: RigidTransform | None, q0: np.ndarray) -> np.ndarray | None:
         """Solve from the arm start q0 at base X_WB; the arm q on success, else None."""
-        b = self.scene.base_coordinates(X_WB) if self.base_binding is not None else None
-        if b is not None:
-            self.base_binding.evaluator().set_bounds(b, b)
+        self._pin_base(X_WB)
         guess = self.scene.full_q(X_WB, q0)
         try:
             result = self.solver.Solve(self.prog, guess, None)
@@ -131,9 +135,7 @@ class _Program:
     def accepts(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         """True when the arm configuration q [rad] at base X_WB satisfies every constraint of this
         program (within 1e-6), i.e. it is an answer SNOPT could have returned (~0.04 ms)."""
-        b = self.scene.base_coordinates(X_WB) if self.base_binding is not None else None
-        if b is not None:
-            self.base_binding.evaluator().set_bounds(b, b)
+        self._pin_base(X_WB)
         return bool(self.prog.CheckSatisfied(self.prog.GetAllConstraints(), self.scene.full_q(X_WB, q), 1e-6))
 
 

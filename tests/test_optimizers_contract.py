@@ -184,7 +184,8 @@ INVALID = {
            ("n_initial_points", 3.5), ("initial_point_generator", "grid"), ("acq_optimizer", "adam"),
            ("ask_strategy", "cl_median"), ("batch_size", 0)],
     "sgd": [("lr", 0), ("beta1", 1.0), ("beta2", -0.1), ("damping", 0), ("max_ik_step", 0), ("local_ik_iter", 0),
-            ("start_tries", 0), ("extra_postures", -1), ("screen_collisions", "no"), ("descents_per_ask", 0)],
+            ("start_tries", 0), ("extra_postures", -1), ("screen_collisions", "no"), ("descents_per_ask", 0),
+            ("offer_postures", "yes")],
 }
 
 

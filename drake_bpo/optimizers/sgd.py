@@ -169,19 +169,19 @@ class AdamSGD(Optimizer):
         None when it does not get there. Near a solution each step cuts the error by orders of
         magnitude, so one or two steps (~0.06 ms each) usually do."""
         ik, goal = self.solver.ik, self.goals[i]
-        for k in range(self.SETTLE_STEPS + 1):
+        for _ in range(self.SETTLE_STEPS):
             if ik.accepts(i, X_WB, q):
                 return q
-            if k < self.SETTLE_STEPS:
-                q = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, self.params["damping"],
-                             self.params["max_ik_step"])[0]
-        return None
+            q = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, self.params["damping"],
+                         self.params["max_ik_step"])[0]
+        return q if ik.accepts(i, X_WB, q) else None
 
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
         """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
-        random starts (distinct as the solver's IK counts it, 0.3 rad by default). With ``screen_collisions``, only collision-free ones are
-        kept (checker paddings, ~20 µs a check), and None says some goal has none: the solver's
-        collision-free IK would most likely fail there too, at ~0.3 s."""
+        random starts (distinct as the solver's IK counts it, 0.3 rad by default). With
+        ``screen_collisions``, only collision-free ones are kept (checker paddings, ~0.08 ms a check),
+        and None says some goal has none: the solver's collision-free IK would most likely fail there
+        too, at ~0.3 s."""
         lim = self.scene.limits
         lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
         screen = bool(self.params["screen_collisions"])
@@ -251,8 +251,7 @@ class AdamSGD(Optimizer):
         ``descents_per_ask`` descents; the last descent's end otherwise. The postures found become the
         solver's first IK starts for the candidate and, with ``offer_postures``, its IK answers
         (:meth:`GoalIK.offer`): the solver then checks them (margin, torque) instead of solving again,
-        which saves most of the IK stage (measured in ``studies/bench_optimizers.py``'s first-success
-        column)."""
+        which saves most of the IK stage (see ``studies/profile_first_success.py``)."""
         for _ in range(int(self.params["descents_per_ask"])):
             x, qs = self.descend()
             if qs is None:

@@ -154,8 +154,9 @@ class SolveEvaluator:
     hyperparameters, its budget ``budget_s`` [s] of CPU time.
 
     The task's solver is shared across trials (see :func:`task_solver`); before each run its IK warm
-    starts and pending offers are cleared (``GoalIK.forget``) and its random generator is reseeded, so every run starts from the same state
-    and trials stay independent of each other and of their order."""
+    starts and pending offers are cleared (``GoalIK.forget``) and its random generator is reseeded, so
+    every run starts from the same state and trials stay independent of each other and of their
+    order."""
 
     def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
         self.optimizer, self.space = optimizer, space
