@@ -67,14 +67,18 @@ def _base_pose(values: list[float]):
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
 
     task = load_task(args.task)
-    solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost))
-    result = solver.evaluate(_base_pose(args.base), rng=np.random.default_rng(args.seed))
+    solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost, goal_order=args.goal_order))
+    if args.base_of is not None:
+        from drake_bpo.solution import load_solution
+
+        X_WB = load_solution(args.base_of).X_WB
+    else:
+        X_WB = _base_pose(args.base)
+    result = solver.evaluate(X_WB)
     if args.json:
         print(json.dumps(result.summary_dict(), indent=2))
     else:
@@ -134,6 +138,12 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_cli(args)
 
 
+def _goal_order_argument(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--goal-order", choices=["task", "file"], default="task",
+                   help="task: choose the order of the goals where the task leaves it free (default); "
+                        "file: always the task file's order (the study's protocol)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="drake-bpo", description="Robot base-pose optimization on Drake: "
                                 "where to place a robot's base for the shortest collision-free cycle.")
@@ -152,12 +162,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("evaluate", help="the cost of one base pose: stage reached, cycle time, stage timings")
     s.add_argument("task", type=Path, help="CoBRA task JSON")
-    s.add_argument("--base", nargs="+", type=float, required=True, metavar="V",
-                   help="x y z [m] and optionally rx ry rz (axis-angle, rad) of the base in world")
+    where = s.add_mutually_exclusive_group(required=True)
+    where.add_argument("--base", nargs="+", type=float, metavar="V",
+                       help="x y z [m] and optionally rx ry rz (axis-angle, rad) of the base in world")
+    where.add_argument("--base-of", type=Path, metavar="SOLUTION",
+                       help="the base pose of a CoBRA solution file (reproduces its cost)")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.add_argument("--out", type=Path, default=None, help="write the solution (CoBRA format) on success")
-    s.add_argument("--seed", type=int, default=0, help="seed of the IK restarts (default 0)")
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
+    _goal_order_argument(s)
     s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("validate", help="re-check a solution from scratch (exit 0 valid, 1 invalid)")
@@ -175,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", type=Path, default=None, help="YAML file of optimizer hyperparameters")
     s.add_argument("--out", type=Path, default=Path("out/solve"), help="output folder (default out/solve)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _goal_order_argument(s)
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("bench", help="run a grid task x optimizer x space x seed, resumable, locally or on Ray")
@@ -195,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--html", action="store_true", help="also write a static HTML view of each best solution")
     s.add_argument("--out", type=Path, required=True, help="results folder (re-run the same command to resume)")
     s.add_argument("--no-progress", action="store_true")
+    _goal_order_argument(s)
     s.set_defaults(func=cmd_bench)
 
     s = sub.add_parser("report", help="Table 1, Figure 3 and Wilcoxon tests from a results folder")

@@ -381,7 +381,8 @@ def _fmt(v: np.ndarray) -> str:
     return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
 
-def generate_task(kind: str, seed: int, *, reach: float | None = None, task_id: str | None = None) -> dict:
+def generate_task(kind: str, seed: int, *, reach: float | None = None, task_id: str | None = None,
+                  goals: int | None = None) -> dict:
     """A random task as a CoBRA task dict (version "2022"), ready for ``json.dump``.
 
     Args:
@@ -391,6 +392,8 @@ def generate_task(kind: str, seed: int, *, reach: float | None = None, task_id: 
         reach: the arm's largest TCP distance from its reach centre [m]; defaults to
             ``drake_bpo.robot.Robot().reach.tcp_from_center`` (computed once per process).
         task_id: ``header.ID``; defaults to ``drake_bpo/generated/<kind>/<seed>``.
+        goals: the number of goals instead of the kind's (3 or 5), e.g. to measure how the solver's cost
+            grows with it.
 
     Returns:
         The task dict. ``header.notes`` holds the hidden base position (see :func:`hidden_base`).
@@ -409,6 +412,10 @@ def generate_task(kind: str, seed: int, *, reach: float | None = None, task_id: 
     arm = ArmModel.scaled(reach)
     rng = np.random.default_rng(int(seed))
     n_goals, n_obstacles = _COUNTS[kind]
+    if goals is not None:
+        if isinstance(goals, bool) or not isinstance(goals, (int, np.integer)) or goals < 1:
+            raise ValueError(f"goals must be a positive integer, got {goals!r}")
+        n_goals = int(goals)
     for _ in range(_MAX_ATTEMPTS):
         scene = _edge(rng, n_goals, arm) if kind == "edge" else _cluttered(rng, n_goals, n_obstacles, arm)
         if scene is not None:

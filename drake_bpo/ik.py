@@ -1,18 +1,26 @@
-"""Inverse kinematics per goal: pose-only IK, then collision-free IK, with Drake's InverseKinematics.
+"""Inverse kinematics per goal: every arm posture (IK branch) of each goal, with Drake's InverseKinematics.
 
-Two programs per goal are built once per scene and reused for every base pose (only the bounds that pin
-the virtual base joints and the initial guess change):
+For a 6-axis arm a goal pose has a small finite set of postures: shoulder, elbow and wrist flips, 8 for
+the default robot. The search finds them deterministically, so the set found at a base pose depends on
+the task, the base and the options only — never on a random seed or on what was evaluated before:
 
-1. pose: TCP position inside the goal's tolerance box (in the goal's nominal frame, shrunk by
-   ``tolerance_fraction`` so the validator's exact check passes), orientation within the goal's
-   ``Theta_R`` bound (shrunk likewise), joint position limits.
-2. clearance: the same plus MinimumDistanceLowerBoundConstraint (robot–obstacle and robot–robot,
-   neighbouring modules filtered) at ``margin``.
-
-A pose-only answer is checked with the collision checker first and the clearance program runs only when
-it is closer than the margin (MEASURED.md: the distance constraint inside SNOPT has a heavy tail; this
-two-step is ~50× faster in most cases). Every accepted solution is re-checked with the collision checker
-and, when the task has a ``tau`` constraint, for static (gravity) torque within the limits.
+1. Pose-only IK (SNOPT, ~2 ms a solve) aimed at the goal's nominal pose (``pose_tolerance``, 1% of the
+   goal's tolerance box and angle), from a fixed, diverse set of starts (a scrambled Halton sequence
+   with a fixed seed) until the first posture is found.
+2. From each posture found, its flips (:data:`POSTURE_FLIPS`: shoulder, elbow, wrist and their
+   combinations, as approximate joint maps) seed further solves, until every flip image is found or
+   ``flip_solves`` is spent. Measured at 50 reachable bases of two tuning tasks: 8 postures per goal in
+   8 solves (~9 ms), none missed against a 150-start random search (``studies/bench_cost.py``).
+3. Postures are kept modulo 2π (the joint values wrapped near 0 within the limits, see
+   :func:`canonical`); their 2π-shifted twins are nodes of the tour search (``drake_bpo.motion``), not
+   separate solves. Since every posture is aimed at the nominal pose, each is a point, not a region, and
+   it moves continuously with the base.
+4. Each posture is checked with the collision checker (``margin`` to obstacles and to the robot itself)
+   and, when the task has a ``tau`` constraint, for static (gravity) torque; the clear ones are the
+   goal's solutions. Only when none is clear, the clearance program (the same plus
+   MinimumDistanceLowerBoundConstraint, inside ``clearance_tolerance`` of the goal's tolerance) re-solves
+   from the closest colliding postures (MEASURED.md: the distance constraint inside SNOPT has a heavy
+   tail; this two-step is ~50× faster in most cases).
 
 Units: m, rad, N·m. Frames: W world, B base, T TCP, G goal.
 """
@@ -35,45 +43,96 @@ from drake_bpo.task import Goal
 TWO_PI = 2.0 * math.pi
 
 
+def _flip(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np.ndarray]:
+    def f(q: np.ndarray) -> np.ndarray:
+        q = np.array(q, float)
+        if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle
+            q[1], q[2] = q[1] - q[2], -q[2]
+        if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored, J4 turned by π
+            q[0], q[1], q[2], q[3] = q[0] + math.pi, -q[1], -q[2], q[3] + math.pi
+        if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
+            q[3], q[4], q[5] = q[3] + math.pi, -q[4], q[5] + math.pi
+        return q
+    f.__name__ = "+".join(n for n, on in (("shoulder", shoulder), ("elbow", elbow), ("wrist", wrist)) if on)
+    return f
+
+
+#: Approximate maps from one posture of a 6-axis arm (J1 vertical, J2 and J3 parallel, a wrist J4–J6)
+#: to its shoulder, elbow and wrist flips: not exact IK, but starts from which SNOPT lands on the
+#: flipped posture (measured: every flip image found from the first posture in 7 solves).
+POSTURE_FLIPS: tuple[Callable[[np.ndarray], np.ndarray], ...] = tuple(
+    _flip(s, e, w) for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
+
+
+def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The 2π-equivalent of q (joint by joint) closest to ref that stays within [lower, upper] [rad]."""
+    out = np.array(q, float)
+    k = np.round((ref - out) / TWO_PI)
+    cand = out + k * TWO_PI
+    ok = (cand >= lower) & (cand <= upper)
+    out[ok] = cand[ok]
+    return out
+
+
+def angular_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest joint difference between a and b modulo 2π [rad]."""
+    d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
+    return float(d.max())
+
+
+def fixed_starts(count: int, lower: np.ndarray, upper: np.ndarray) -> list[np.ndarray]:
+    """``count`` diverse arm configurations [rad] in the box [lower, upper] (each joint clipped to
+    [-π, π]): a scrambled Halton sequence with a fixed seed, the same in every process."""
+    from scipy.stats import qmc
+
+    lo, hi = np.maximum(lower, -math.pi), np.minimum(upper, math.pi)
+    if count <= 0:
+        return []
+    pts = qmc.Halton(len(lo), scramble=True, seed=20240917).random(count)
+    return [lo + p * (hi - lo) for p in pts]
+
+
 @dataclass(frozen=True)
 class IKOptions:
     """Settings of the per-goal IK.
 
     Attributes:
-        restarts: pose-only attempts per goal (random starts after the warm starts).
-        extra_restarts: further attempts when every pose-only answer so far collided (the goal is
-            reachable but crowded: other arm postures may clear the obstacles).
-        max_solutions: distinct collision-free solutions kept per goal.
-        min_solutions: the clearance program runs only while fewer solutions than this were found.
-        clearance_solves: at most this many clearance-program solves per goal.
+        starts: fixed diverse starts (see :func:`fixed_starts`) tried, in order, until a first posture
+            is found; a goal with no answer from any of them counts as out of IK reach.
+        flip_solves: at most this many solves from posture flips per goal (``POSTURE_FLIPS``).
+        flips: use ``POSTURE_FLIPS`` (arms of the default kind); without them every start is tried.
+        clearance_solves: at most this many clearance-program solves per goal (only when no posture
+            is clear).
         margin: clearance [m] every IK solution keeps from obstacles and from the robot itself.
-        tolerance_fraction: the share of each goal tolerance that IK aims for (safety for validation).
-        distinct: two solutions are distinct when some joint differs by more than this [rad] modulo 2π.
-        time_per_goal: CPU-time cap [s] for one goal's search.
+        pose_tolerance: the share of each goal tolerance that the posture search aims for: the
+            postures are the nominal pose's, to within this share of the tolerance.
+        clearance_tolerance: the share of each goal tolerance the clearance program may use to clear
+            an obstacle (safety for validation).
+        distinct: two postures are distinct when some joint differs by more than this [rad] modulo 2π.
         major_iterations: SNOPT's major iteration limit per solve.
     """
 
-    restarts: int = 10
-    extra_restarts: int = 15
-    max_solutions: int = 3
-    min_solutions: int = 1
+    starts: int = 12
+    flip_solves: int = 10
+    flips: bool = True
     clearance_solves: int = 3
     margin: float = 0.01
-    tolerance_fraction: float = 0.5
+    pose_tolerance: float = 0.01
+    clearance_tolerance: float = 0.5
     distinct: float = 0.3
-    time_per_goal: float = 0.25
     major_iterations: int = 150
 
 
 @dataclass
 class GoalIKResult:
-    """Solutions for one goal. ``pose_found`` says whether pose-only IK ever succeeded; ``offered``
-    counts the solutions taken from :meth:`GoalIK.offer`; ``attempts`` the SNOPT pose solves."""
+    """Solutions for one goal: the collision-free postures [rad] (wrapped near 0 within the limits), in
+    the order the search found them. ``postures`` counts every posture found (colliding ones too);
+    ``pose_found`` says whether pose-only IK ever succeeded; ``attempts`` counts the SNOPT pose solves."""
 
     solutions: list[np.ndarray] = field(default_factory=list)
+    postures: int = 0
     pose_found: bool = False
     attempts: int = 0
-    offered: int = 0
     clearance_solves: int = 0
     reason: str = ""
     pose_seconds: float = 0.0
@@ -84,6 +143,8 @@ class _Program:
     """One InverseKinematics program and the binding that pins the base coordinates."""
 
     def __init__(self, scene: Scene, goal: Goal, options: IKOptions, clearance: bool):
+        """The pose program aims within ``options.pose_tolerance`` of the goal's tolerance, the clearance
+        program within ``options.clearance_tolerance`` (and keeps ``options.margin``)."""
         self.scene = scene
         plant = scene.plant
         self.context = scene.diagram.CreateDefaultContext()
@@ -91,7 +152,7 @@ class _Program:
         q = self.ik.q()
         tol = goal.tolerance
         box = tol.position_box()
-        f = options.tolerance_fraction
+        f = options.clearance_tolerance if clearance else options.pose_tolerance
         if box is not None:
             lo, hi = box
         else:
@@ -163,18 +224,17 @@ def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, 
     return np.clip(q + dq, lim.q_lower, lim.q_upper), X_WT, e
 
 
-def angular_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """The largest joint difference between a and b modulo 2π [rad]."""
-    d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
-    return float(d.max())
 
 
 class GoalIK:
     """IK for every goal of a scene's task; programs are built on first use and reused.
 
+    :meth:`solve_goal` is a function of the goal, the base pose and the options: it keeps no state
+    between calls but the programs.
+
     Example:
         >>> ik = GoalIK(scene)
-        >>> res = ik.solve_goal(0, X_WB, rng)
+        >>> res = ik.solve_goal(0, X_WB)
         >>> res.solutions      # list of arm configurations [rad]
     """
 
@@ -184,11 +244,9 @@ class GoalIK:
         self.goals = list(scene.task.ordered_goals())
         self._pose: dict[int, _Program] = {}
         self._clear: dict[int, _Program] = {}
-        self.warm: dict[int, list[np.ndarray]] = {}
-        self._offered: dict[int, tuple[RigidTransform | None, list[np.ndarray]]] = {}
         lim = scene.limits
-        self._lo = np.maximum(lim.q_lower, -math.pi)
-        self._hi = np.minimum(lim.q_upper, math.pi)
+        self._lower, self._upper = lim.q_lower, lim.q_upper
+        self._starts = fixed_starts(self.options.starts, lim.q_lower, lim.q_upper)
         self.check_torque = "tau" in scene.task.joint_limits
 
     def _program(self, i: int, clearance: bool) -> _Program:
@@ -197,43 +255,15 @@ class GoalIK:
             cache[i] = _Program(self.scene, self.goals[i], self.options, clearance)
         return cache[i]
 
+    def canonical(self, q: np.ndarray) -> np.ndarray:
+        """q with each joint moved by multiples of 2π as near 0 as its limits allow [rad]: the one
+        representative of a posture and its 2π twins."""
+        return shift_near(q, np.zeros_like(q), self._lower, self._upper)
+
     def accepts(self, i: int, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        """True when q [rad] at base X_WB puts the TCP where goal i's pose-only program aims (inside
-        ``tolerance_fraction`` of the goal's tolerance, joint limits): see :meth:`offer`."""
+        """True when q [rad] at base X_WB puts the TCP where goal i's posture search aims (inside
+        ``pose_tolerance`` of the goal's tolerance) within the joint limits."""
         return self._program(i, False).accepts(X_WB, q)
-
-    def offer(self, i: int, X_WB: RigidTransform | None, answers: list[np.ndarray]) -> None:
-        """Hand the next :meth:`solve_goal` of goal i at this base pose configurations [rad] found
-        elsewhere (an optimizer's own IK). Those the pose-only program :meth:`accepts`, that are
-        distinct and pass :meth:`check` become solutions without a SNOPT solve; when at least one
-        does, the search ends there. An offer for another base pose is ignored; it is used once."""
-        self._offered[i] = (X_WB, [np.asarray(q, float).copy() for q in answers])
-
-    def forget(self) -> None:
-        """Drop the warm starts of earlier calls and any pending offers (a fresh start, e.g. per run)."""
-        self.warm.clear()
-        self._offered.clear()
-
-    def _take_offered(self, i: int, X_WB: RigidTransform | None, res: GoalIKResult,
-                      new: Callable[[np.ndarray], bool]) -> list[np.ndarray]:
-        """Judge the pending offer for goal i (see :meth:`offer`): accepted answers go to res; returns
-        the offered configurations (warm starts should none be accepted)."""
-        X_offer, answers = self._offered.pop(i, (None, []))
-        same = X_offer is None if X_WB is None else (X_offer is not None and X_offer.IsNearlyEqualTo(X_WB, 1e-12))
-        if not answers or not same:
-            return []
-        prog = self._program(i, False)
-        for q in answers:
-            if len(res.solutions) >= self.options.max_solutions:
-                break
-            if not prog.accepts(X_WB, q) or not new(q):
-                continue
-            res.pose_found = True
-            why, _ = self.check(X_WB, q)
-            if not why:
-                res.solutions.append(q)
-                res.offered += 1
-        return answers
 
     def torque_ok(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         tau = self.scene.gravity_torque(X_WB, q)
@@ -251,95 +281,93 @@ class GoalIK:
             return "static torque over limit", d
         return "", d
 
-    def solve_from(self, i: int, X_WB: RigidTransform | None, starts: list[np.ndarray],
-                   deadline: float | None = None) -> list[np.ndarray | None]:
-        """Pose-only IK for goal i from each arm start [rad] (about 2 ms a solve): per start, the answer
-        when it keeps the margin and the static torque limits, else None. SNOPT ends near its start,
-        so a start taken from a neighbouring goal's configuration gives a solution close to it."""
-        prog = self._program(i, False)
-        out: list[np.ndarray | None] = []
-        for q0 in starts:
-            q = None
-            if deadline is None or time.process_time() < deadline:
-                q = prog.solve(X_WB, q0)
-                if q is not None and self.check(X_WB, q)[0]:
-                    q = None
-            out.append(q)
-        return out
-
-    def solve_goal(self, i: int, X_WB: RigidTransform | None, rng: np.random.Generator,
-                   deadline: float | None = None) -> GoalIKResult:
-        """Search distinct collision-free IK solutions of goal i at base X_WB.
-
-        Phase 0, the configurations offered for this base (:meth:`offer`): when one is accepted, the
-        search ends there. Phase 1, pose-only IK (about 2 ms a solve) from the offered configurations and
-        the warm starts of earlier calls for this goal,
-        then from uniform random configurations; answers clear of collisions by the margin (and within
-        the static torque limits) are kept. Phase 2, only while fewer than ``min_solutions`` were kept:
-        the clearance program (about 30 ms a solve) from the colliding answers, closest to free first.
-        Stops at ``max_solutions``, after the attempts, at ``time_per_goal`` CPU seconds, or at the
+    def postures(self, i: int, X_WB: RigidTransform | None, deadline: float | None = None) -> tuple[list[np.ndarray], int]:
+        """Every posture of goal i at base X_WB that the search finds (see the module doc, steps 1–3):
+        (postures wrapped near 0 [rad] in the order found, SNOPT solves made). Stops early at the
         absolute ``deadline`` (time.process_time())."""
+        prog = self._program(i, False)
+        found: list[np.ndarray] = []
+        solves = 0
+
+        def late() -> bool:
+            return deadline is not None and time.process_time() > deadline
+
+        def known(q: np.ndarray) -> bool:
+            return any(angular_distance(q, p) < self.options.distinct for p in found)
+
+        def solve(q0: np.ndarray) -> None:
+            nonlocal solves
+            solves += 1
+            q = prog.solve(X_WB, q0)
+            if q is not None:
+                c = self.canonical(q)
+                if not known(c):
+                    found.append(c)
+
+        for q0 in self._starts:
+            if late():
+                return found, solves
+            solve(q0)
+            if found and self.options.flips:
+                break
+        flip_solves = 0
+        tried: list[np.ndarray] = []
+        k = 0
+        while self.options.flips and k < len(found) and flip_solves < self.options.flip_solves:
+            for flip in POSTURE_FLIPS:
+                if flip_solves >= self.options.flip_solves or late():
+                    return found, solves
+                start = self.canonical(flip(found[k]))
+                # the flip image of an earlier posture already found, or a start tried before: skip
+                if k > 0 and (known(start) or any(angular_distance(start, t) < 1e-9 for t in tried)):
+                    continue
+                tried.append(start)
+                flip_solves += 1
+                solve(start)
+            k += 1
+        return found, solves
+
+    def solve_goal(self, i: int, X_WB: RigidTransform | None, deadline: float | None = None) -> GoalIKResult:
+        """The collision-free postures of goal i at base X_WB (see the module doc): every posture the
+        search finds that keeps the margin and the static torque limits; when none does, up to
+        ``clearance_solves`` solutions of the clearance program started from the colliding postures,
+        closest to clear first. ``deadline``: absolute time.process_time() [s] after which it gives up."""
         opt = self.options
         res = GoalIKResult()
-        stop = time.process_time() + opt.time_per_goal
-        if deadline is not None:
-            stop = min(stop, deadline)
-        colliding: list[tuple[float, np.ndarray]] = []
-
-        def new(q: np.ndarray) -> bool:
-            return not any(angular_distance(q, s) < opt.distinct for s in res.solutions)
-
         t0 = time.process_time()
-        offered = self._take_offered(i, X_WB, res, new)
-        res.pose_seconds += time.process_time() - t0
-        if res.solutions:
-            self.warm[i] = [s.copy() for s in res.solutions]
-            return res
-        starts = offered + list(self.warm.get(i, []))
-        pose_prog = self._program(i, False)
-
-        k = 0
-        while k < len(starts) + opt.restarts + (opt.extra_restarts if colliding and not res.solutions else 0):
-            k += 1
-            if len(res.solutions) >= opt.max_solutions:
-                break
-            if time.process_time() > stop:
-                res.reason = "IK time limit"
-                break
-            q0 = starts[k - 1] if k - 1 < len(starts) else rng.uniform(self._lo, self._hi)
-            t0 = time.process_time()
-            q = pose_prog.solve(X_WB, q0)
-            res.pose_seconds += time.process_time() - t0
-            res.attempts += 1
-            if q is None or not new(q):
-                continue
-            res.pose_found = True
+        found, res.attempts = self.postures(i, X_WB, deadline)
+        res.pose_found, res.postures = bool(found), len(found)
+        res.pose_seconds = time.process_time() - t0
+        t0 = time.process_time()
+        colliding: list[tuple[float, int, np.ndarray]] = []
+        for k, q in enumerate(found):
             why, d = self.check(X_WB, q)
             if not why:
                 res.solutions.append(q)
             elif why == "clearance":
-                colliding.append((d, q))
+                colliding.append((d, k, q))
             else:
                 res.reason = why
-        if len(res.solutions) < opt.min_solutions and colliding:
-            colliding.sort(key=lambda c: -c[0])
-            for d, q0 in colliding[: opt.clearance_solves]:
-                if len(res.solutions) >= opt.min_solutions or time.process_time() > stop:
+        if not res.solutions and colliding:
+            colliding.sort(key=lambda c: (-c[0], c[1]))
+            for _, _, q0 in colliding[: opt.clearance_solves]:
+                if deadline is not None and time.process_time() > deadline:
                     break
-                t0 = time.process_time()
                 q = self._program(i, True).solve(X_WB, q0)
-                res.clearance_seconds += time.process_time() - t0
                 res.clearance_solves += 1
-                if q is None or not new(q):
+                if q is None:
+                    continue
+                q = self.canonical(q)
+                if any(angular_distance(q, s) < opt.distinct for s in res.solutions):
                     continue
                 why, _ = self.check(X_WB, q)
                 if not why:
                     res.solutions.append(q)
                 else:
                     res.reason = why
+        res.clearance_seconds = time.process_time() - t0
         if res.solutions:
             res.reason = ""
-            self.warm[i] = [s.copy() for s in res.solutions]
         elif not res.pose_found:
             res.reason = res.reason or "no IK solution for the goal pose"
         elif not res.reason or colliding:

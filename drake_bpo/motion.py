@@ -1,36 +1,40 @@
-"""Collision-free motion between consecutive goals, without RRT.
+"""Collision-free motion through the goals, without RRT: the best tour over every goal's postures.
 
-Given a few IK solutions per goal, pick one per goal so that the closed tour (last goal → goal 0 → … →
-last goal) is collision-free and as fast as possible:
+Given the collision-free postures of each goal (``drake_bpo.ik``), choose one configuration per goal —
+and, where the task leaves it free, the order of the goals — so that the closed tour (the last goal →
+the first → … → the last) is collision-free and as fast as possible:
 
-1. Rank every combination of IK solutions by the exact rest-to-rest straight-line time (a lower bound
-   for any path between two configurations under per-joint velocity/acceleration limits).
-2. Take the best-ranked combination whose straight edges are all collision-free (edge checks cached).
-3. Otherwise, when the caller can solve IK from given starts (``more_solutions``), add IK solutions of
-   each goal seeded from its neighbours' configurations: they lie close to the neighbour in joint
-   space, so the straight edge to it is short and often free; then step 2 again.
-4. Otherwise make the colliding edges of the best-ranked combinations feasible with via
-   configurations, cheapest first: one via (the tool's retract poses — the TCP moved back along its
-   tool axis, up, or sideways — then samples around the segment), then two vias (a retract of each
-   end, or sampled pairs). Repairs are cached per edge, so combinations that share an edge repair
-   it once.
-5. Smooth each via path of the chosen combination with Drake's KinematicTrajectoryOptimization (KTO)
-   warm-started from it, while time remains; a smoothed path replaces the via path when KTO succeeds,
-   is faster, and passes a dense re-check (MEASURED.md: KTO from a via comes within ~1% of the
-   straight-line bound; 18 of 85 KTO "successes" collided between its clearance samples).
-6. Last resorts, when no via repairs an edge: the 2π-shifted versions of the candidates in J1–J3
-   (going the other way round often clears the robot's own links; all straight), then KTO from the
-   straight line.
+1. **Nodes.** Each posture and its 2π-shifted twins nearest to every posture of the other goals (and to
+   0) are the nodes of its goal (:meth:`MotionPlanner.nodes`); a twin is the same pose, reached by
+   turning some joints the other way round.
+2. **Best tour by the bound.** The cost of an edge is the exact rest-to-rest straight-line time (a lower
+   bound for any path between its end configurations, ``drake_bpo.timing``). For a given goal order
+   the fastest choice of one node per goal is a shortest cycle in the layered graph, found by dynamic
+   programming (min-plus products, :func:`best_cycle`). With a free order, every cyclic order is a
+   candidate up to ``exact_order_goals`` goals ((n−1)!/2 of them: 1, 3, 12, 60, 360 for 3–7 goals),
+   searched lazily: orders are ranked by a goal-level bound (each edge at its cheapest node pair) and
+   only the most promising are solved exactly (:class:`TourGraph`). Beyond that, one order is chosen by
+   Held–Karp on the goal-level bound (up to 12 goals; the task's order beyond), a heuristic.
+3. **Lazy collision checks.** The best tour's edges are checked (each edge once, cached in the
+   :class:`EdgeBook`); a colliding edge's cost becomes infinite and the search runs again, so the first
+   tour whose straight edges are all free is the fastest all-straight tour.
+4. **Via repairs.** Otherwise colliding edges are repaired as the search meets them, cheapest first: one
+   via (the tool's retract poses — the TCP moved back along its tool axis, up, or sideways — then
+   samples around the segment), then two vias; a repaired edge costs its via path's time, a failed one
+   infinity, at most ``max_repairs`` repairs per base pose. The via paths of the chosen tour are
+   smoothed by Drake's KinematicTrajectoryOptimization (KTO) when KTO finds a faster path that passes a
+   dense re-check (MEASURED.md: KTO from a via comes within ~1% of the straight-line bound).
+5. **Last resorts.** The 2π-shifted versions in J1–J3 of the nodes of the best tour by the bound (the
+   other way round at the base, shoulder or elbow often clears the robot's own links), straight only;
+   then KTO from the straight line for up to ``max_kto`` edges.
 
-Finding vias first and optimizing only the chosen combination keeps the stage's time for feasibility:
-KTO costs ~0.1–0.5 s a call, a via search a few ms. Candidate edges are screened with the scene's
-coarse edge check and the chosen ones checked at full resolution.
+Every choice is deterministic (ties go to the lower index; via samples come from a generator seeded by
+the caller, see ``drake_bpo.solver``), so a base pose always gets the same tour.
 
-Measured on the 70 tuning tasks (``studies/bench_solver.py``): motion found for 98.3% of the IK-feasible
-poses (97.1% without step 6; 90.7% with KTO repairs inside the search and without steps 3 and 6);
-more than half of the colliding straight edges collide with the robot itself, not with obstacles. What is left fails in
-crowded cells where only a chain of several vias gets through: a 1500-node roadmap found those, in
-seconds, so it is not used.
+What the search costs: with N nodes per goal and n goals, the bound of all edges is O(n² N²) straight-line
+times (vectorized), and one exact order O(n N³) (about 0.1 ms for N = 40, n = 5); a free order multiplies
+that by the orders actually solved (a few, at most (n−1)!/2) and each colliding edge found reruns the
+search. ``studies/bench_cost.py`` prints the stage's time for 3, 5 and 10 goals.
 
 A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
 timed rest-to-rest by ``drake_bpo.timing``.
@@ -40,17 +44,18 @@ Units: rad, s, m. Configurations are arm joint vectors q (J1..Jn).
 
 from __future__ import annotations
 
+import enum
+import heapq
 import itertools
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
-from drake_bpo.ik import dls_step
+from drake_bpo.ik import dls_step, shift_near
 from drake_bpo.scene import Scene
 from drake_bpo.timing import straight_line_time, straight_line_times
 
@@ -62,9 +67,9 @@ class MotionOptions:
     """Settings of the motion stage.
 
     Attributes:
-        max_combinations: how many IK combinations (in lower-bound order) are tried for repair.
-        seeded_starts: per goal and neighbour, how many of the neighbour's configurations seed extra IK
-            solutions when no straight combination is free (0: off).
+        max_repairs: colliding edges that get a via search, per base pose.
+        max_kto: colliding edges that get KTO from the straight line (the last resort), per base pose.
+        exact_order_goals: with a free goal order, every cyclic order is searched up to this many goals.
         kto_control_points: control points of a KTO segment.
         kto_clearance_samples: normalized times at which KTO constrains the clearance.
         margin: clearance [m] that KTO keeps (robot–obstacle and robot–robot).
@@ -76,14 +81,15 @@ class MotionOptions:
         via_spread: standard deviation [rad] of via samples around the segment's midpoint.
         via_uniform_share: the share of via samples drawn uniformly from the joint box instead.
         two_via_keep: how many one-sided via candidates the two-via search keeps from each end.
-        shifted: when via repairs fail, try the 2π-shifted versions of the candidates in J1–J3 (all
-            straight) before KTO from the straight line.
-        smooth: optimize the via paths of the chosen combination with KTO.
-        time_limit: CPU seconds for the whole motion stage of one base pose.
+        shifted: when via repairs fail, try the 2π-shifted versions in J1–J3 of the best tour's nodes.
+        smooth: optimize the via paths of the chosen tour with KTO.
+        time_limit: CPU seconds for the whole motion stage of one base pose (a safety net: the counts
+            above bound the work first, so that the result does not depend on the machine's speed).
     """
 
-    max_combinations: int = 6
-    seeded_starts: int = 3
+    max_repairs: int = 12
+    max_kto: int = 3
+    exact_order_goals: int = 7
     kto_control_points: int = 10
     kto_clearance_samples: int = 24
     margin: float = 0.005
@@ -111,34 +117,289 @@ class Piece:
 
 @dataclass
 class MotionResult:
-    """The chosen configuration per goal (task order) and the pieces of each cycle segment:
-    ``segments[k]`` moves from goal k-1 (the last goal for k = 0) to goal k.
+    """The tour: ``order`` lists the goal indices (task order) in the order visited; ``configurations[k]``
+    is the configuration at goal ``order[k]`` and ``segments[k]`` the pieces that move from the goal
+    visited before it (the last one for k = 0) to it.
 
     ``repairs`` counts segments per method ('straight', 'via', 'two vias', 'via+kto', 'two vias+kto',
-    'kto'); ``seeded_solutions`` is the number of IK solutions added from neighbour seeds."""
+    'kto'); ``nodes`` is the number of tour nodes per goal (task order)."""
 
     success: bool
+    order: list[int] = field(default_factory=list)
     configurations: list[np.ndarray] = field(default_factory=list)
     segments: list[list[Piece]] = field(default_factory=list)
-    lower_bound: float = math.inf  # sum of straight-line times of the chosen combination [s]
+    lower_bound: float = math.inf  # sum of the chosen edges' costs [s] (straight-line or via times)
     reason: str = ""
     repairs: dict[str, int] = field(default_factory=dict)
     edge_checks: int = 0
-    seeded_solutions: int = 0
+    nodes: list[int] = field(default_factory=list)
 
 
-def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """The 2π-equivalent of q (joint by joint) closest to ref that stays within [lower, upper] [rad]."""
-    out = np.array(q, float)
-    k = np.round((ref - out) / TWO_PI)
-    cand = out + k * TWO_PI
-    ok = (cand >= lower) & (cand <= upper)
-    out[ok] = cand[ok]
-    return out
+def cyclic_orders(n: int) -> list[tuple[int, ...]]:
+    """Every cyclic order of goals 0..n-1 once: goal 0 first, and of an order and its reverse (the same
+    cycle backwards, with the same straight-line times) only the one whose second goal is smaller than
+    its last. (n−1)!/2 orders for n ≥ 3."""
+    if n <= 2:
+        return [tuple(range(n))]
+    return [(0, *p) for p in itertools.permutations(range(1, n)) if p[0] < p[-1]]
 
 
-#: IK for goal i from each of the given arm starts: per start a collision-free solution [rad] or None
-MoreSolutions = Callable[[int, list[np.ndarray]], list["np.ndarray | None"]]
+def held_karp_order(D: np.ndarray) -> tuple[int, ...]:
+    """The shortest closed tour through every goal for the symmetric goal-to-goal costs D (n × n),
+    exactly, by Held–Karp's dynamic programming over subsets (O(2ⁿ n²)); starts at goal 0."""
+    n = len(D)
+    if n <= 3:
+        return tuple(range(n))
+    full = 1 << (n - 1)
+    best = np.full((full, n), np.inf)
+    parent = np.full((full, n), -1, dtype=int)
+    for j in range(1, n):
+        best[1 << (j - 1), j] = D[0, j]
+    for S in range(1, full):
+        for j in range(1, n):
+            bit = 1 << (j - 1)
+            if not S & bit or not np.isfinite(best[S, j]):
+                continue
+            for k in range(1, n):
+                kb = 1 << (k - 1)
+                if S & kb:
+                    continue
+                v = best[S, j] + D[j, k]
+                if v < best[S | kb, k]:
+                    best[S | kb, k], parent[S | kb, k] = v, j
+    S = full - 1
+    j = int(np.argmin(best[S, 1:] + D[1:, 0])) + 1
+    tour = []
+    while j > 0:
+        tour.append(j)
+        S, j = S & ~(1 << (j - 1)), parent[S, j]
+    return (0, *reversed(tour))
+
+
+def best_cycle(mats: list[np.ndarray]) -> tuple[float, list[int]]:
+    """The cheapest closed walk through layers 0 → 1 → … → n−1 → 0 choosing one node per layer, for
+    edge-cost matrices ``mats[k]`` (layer k → layer k+1 mod n; ``mats[k].shape == (N_k, N_k+1)``).
+    Returns (cost, node index per layer); ties go to the lower indices. Dynamic programming over
+    min-plus products: O(n N³)."""
+    n = len(mats)
+    if n == 1:
+        d = np.diagonal(mats[0])
+        s = int(np.argmin(d))
+        return float(d[s]), [s]
+    accs = [mats[0]]  # accs[k][s, j]: cheapest walk from node s of layer 0 to node j of layer k + 1
+    for k in range(1, n):
+        accs.append((accs[-1][:, :, None] + mats[k][None, :, :]).min(axis=1))
+    diag = np.diagonal(accs[-1])
+    s = int(np.argmin(diag))
+    value = float(diag[s])
+    nodes = [s]  # backwards from layer n (= layer 0): node of layer k from the walk's cost to it
+    cur = s
+    for k in range(n - 1, 0, -1):
+        cur = int(np.argmin(accs[k - 1][s, :] + mats[k][:, cur]))
+        nodes.append(cur)
+    return value, [nodes[0]] + nodes[:0:-1]
+
+
+class Edge(enum.Enum):
+    """What is known of an edge between two nodes."""
+    UNKNOWN = 0     # not checked: costs its straight-line time
+    SCREENED = 7    # passed the coarse check only (probably free)
+    FREE = 1        # the straight line is collision-free
+    COLLIDING = 2   # the straight line collides and no repair was tried
+    VIA = 3         # repaired by one or two via configurations
+    KTO = 4         # repaired by KTO from the straight line
+    NO_VIA = 5      # the via search failed (KTO not tried)
+    FAILED = 6      # no repair found
+
+
+@dataclass
+class EdgeRecord:
+    state: Edge = Edge.UNKNOWN
+    repair: "list[np.ndarray] | Piece | None" = None  # via waypoints (start→end) or a KTO Piece
+
+
+@dataclass
+class Tour:
+    """A closed tour: goals in visiting order and the node index of each (positionally)."""
+    cost: float
+    order: tuple[int, ...]
+    nodes: list[int]
+
+    def edges(self) -> list[tuple[int, int, int, int]]:
+        """(goal a, node a, goal b, node b) of each edge, in visiting order (edge k ends at position k)."""
+        n = len(self.order)
+        return [(self.order[k - 1], self.nodes[k - 1], self.order[k], self.nodes[k]) for k in range(n)]
+
+
+def _key(a: int, i: int, b: int, j: int) -> tuple[int, int, int, int]:
+    """An undirected edge's key: its lower goal index first."""
+    return (a, i, b, j) if a < b or (a == b and i <= j) else (b, j, a, i)
+
+
+class TourGraph:
+    """Nodes per goal, the cost of each edge between nodes of two goals, and the best tour.
+
+    An edge costs its straight-line time [s] until :meth:`set_cost` says otherwise (infinity for a
+    colliding edge, a via path's time for a repaired one). :meth:`best_tour` is exact under the current
+    costs for the orders it considers (see the module doc); it keeps its ranking of orders between
+    calls while costs only rise."""
+
+    def __init__(self, nodes: list[list[np.ndarray]], v_max: np.ndarray, a_max: np.ndarray,
+                 orders: list[tuple[int, ...]] | None):
+        self.nodes = nodes
+        self.v_max, self.a_max = v_max, a_max
+        self._orders = orders
+        self._base: dict[tuple[int, int], np.ndarray] = {}
+        self._cost: dict[tuple[int, int], np.ndarray] = {}
+        self._override: dict[tuple[int, int, int, int], float] = {}
+        self._heap: list | None = None
+        self._version = 0
+
+    @property
+    def num_goals(self) -> int:
+        return len(self.nodes)
+
+    def straight(self, a: int, b: int) -> np.ndarray:
+        """Straight-line times [s] between every node of goal a (rows) and of goal b (columns)."""
+        if a > b:
+            return self.straight(b, a).T
+        if (a, b) not in self._base:
+            A, B = np.array(self.nodes[a]), np.array(self.nodes[b])
+            t = straight_line_times(np.repeat(A, len(B), axis=0), np.tile(B, (len(A), 1)), self.v_max, self.a_max)
+            self._base[(a, b)] = np.asarray(t, float).reshape(len(A), len(B))
+        return self._base[(a, b)]
+
+    def cost(self, a: int, b: int) -> np.ndarray:
+        """Current edge costs [s] between the nodes of goals a and b (rows a, columns b)."""
+        if a > b:
+            return self.cost(b, a).T
+        if (a, b) not in self._cost:
+            c = self.straight(a, b).copy()
+            for (ga, i, gb, j), v in self._override.items():
+                if (ga, gb) == (a, b):
+                    c[i, j] = v
+                    if a == b:
+                        c[j, i] = v
+            self._cost[(a, b)] = c
+        return self._cost[(a, b)]
+
+    def set_cost(self, a: int, i: int, b: int, j: int, value: float) -> None:
+        """Set the cost [s] of the edge between node i of goal a and node j of goal b (both ways)."""
+        key = _key(a, i, b, j)
+        old = self.cost(key[0], key[2])[key[1], key[3]]
+        self._override[key] = value
+        c = self.cost(key[0], key[2])
+        c[key[1], key[3]] = value
+        if key[0] == key[2]:
+            c[key[3], key[1]] = value
+        self._version += 1
+        if value < old:
+            self._heap = None  # a bound went down: rank the orders again
+
+    def add_nodes(self, k: int, qs: list[np.ndarray]) -> int:
+        """Append configurations to goal k's nodes (skipping ones it has); returns how many were added.
+        Existing node indices, and so edge records, stay valid."""
+        added = 0
+        have = {tuple(np.round(c, 9)) for c in self.nodes[k]}
+        for q in qs:
+            key = tuple(np.round(q, 9))
+            if key not in have:
+                have.add(key)
+                self.nodes[k].append(q)
+                added += 1
+        if added:
+            for key in [key for key in self._base if k in key]:
+                del self._base[key]
+                self._cost.pop(key, None)
+            self._heap = None
+            self._version += 1
+        return added
+
+    def orders(self) -> list[tuple[int, ...]]:
+        """The goal orders the search considers (fixed at the first call)."""
+        if self._orders is None:
+            n = self.num_goals
+            if n <= 7:
+                self._orders = cyclic_orders(n)
+            elif n <= 12:
+                D = np.array([[self.cost(a, b).min() if a != b else 0.0 for b in range(n)] for a in range(n)])
+                self._orders = [held_karp_order(D)]
+            else:
+                self._orders = [tuple(range(n))]
+        return self._orders
+
+    def _exact(self, order: tuple[int, ...]) -> tuple[float, list[int]]:
+        """The best node choice for one order; the cycle is rotated to start at its smallest goal
+        (the DP's cost is linear in the first layer's size)."""
+        n = len(order)
+        r = min(range(n), key=lambda k: (len(self.nodes[order[k]]), k))
+        rot = order[r:] + order[:r]
+        value, nodes = best_cycle([self.cost(rot[k], rot[(k + 1) % n]) for k in range(n)])
+        nodes = nodes[n - r:] + nodes[:n - r]
+        return value, nodes
+
+    def _bound(self, order: tuple[int, ...]) -> float:
+        n = len(order)
+        if n == 1:
+            return 0.0
+        return float(sum(self.cost(order[k], order[(k + 1) % n]).min() for k in range(n)))
+
+    def best_tour(self) -> Tour | None:
+        """The cheapest tour under the current costs (None when every tour has an infinite cost)."""
+        orders = self.orders()
+        if len(orders) == 1:
+            value, nodes = self._exact(orders[0])
+            return Tour(value, orders[0], nodes) if math.isfinite(value) else None
+        if self._heap is None:
+            self._heap = [(self._bound(o), -1, k, None) for k, o in enumerate(orders)]
+            heapq.heapify(self._heap)
+        while self._heap:
+            value, version, k, nodes = self._heap[0]
+            if not math.isfinite(value):
+                return None
+            if version == self._version:
+                return Tour(value, orders[k], nodes)
+            heapq.heappop(self._heap)
+            exact, nodes = self._exact(orders[k])
+            heapq.heappush(self._heap, (exact, self._version, k, nodes))
+        return None
+
+
+class EdgeBook:
+    """What is known of each edge of one base pose's tour graph: its state, its repair, and the number of
+    collision checks made. Edges are undirected; a straight edge is always checked from its lower goal."""
+
+    def __init__(self, scene: Scene, X_WB: RigidTransform | None, graph: TourGraph):
+        self.scene, self.X_WB, self.graph = scene, X_WB, graph
+        self.records: dict[tuple[int, int, int, int], EdgeRecord] = {}
+        self.checks = 0
+
+    def record(self, a: int, i: int, b: int, j: int) -> EdgeRecord:
+        return self.records.setdefault(_key(a, i, b, j), EdgeRecord())
+
+    def check(self, a: int, i: int, b: int, j: int, coarse: bool = False) -> EdgeRecord:
+        """The edge's record, its straight line checked first if it was not: with ``coarse`` only the
+        scene's coarse pass (a collision found there is certain; a pass leaves it SCREENED)."""
+        rec = self.record(a, i, b, j)
+        if rec.state in (Edge.UNKNOWN, Edge.SCREENED) and not (coarse and rec.state is Edge.SCREENED):
+            ka, ki, kb, kj = _key(a, i, b, j)
+            self.checks += 1
+            qa, qb = self.graph.nodes[ka][ki], self.graph.nodes[kb][kj]
+            if coarse:
+                free = self.scene.edge_free(self.X_WB, qa, qb, coarse=True)
+                rec.state = Edge.SCREENED if free else Edge.COLLIDING
+            else:
+                free = self.scene.edge_free(self.X_WB, qa, qb)
+                rec.state = Edge.FREE if free else Edge.COLLIDING
+        return rec
+
+
+def _reverse_piece(p: Piece) -> Piece:
+    """The same piece travelled backwards (a clamped uniform B-spline reversed exactly)."""
+    if p.path is None:
+        return Piece(p.q_end, p.q_start, None, p.method)
+    ctrl = [np.asarray(c) for c in p.path.control_points()][::-1]
+    return Piece(p.q_end, p.q_start, BsplineTrajectory(p.path.basis(), ctrl), p.method)
 
 
 class MotionPlanner:
@@ -158,180 +419,188 @@ class MotionPlanner:
     def _path_time(self, qs: list[np.ndarray]) -> float:
         return sum(self._time(qs[i], qs[i + 1]) for i in range(len(qs) - 1))
 
-    # ---- combination search ------------------------------------------------------------------------
-    def candidates(self, solutions: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
-        """Per goal, each IK solution and the 2π-shifts of it that bring it nearest to the other goals'
-        first solutions (wide joint ranges allow several equivalent configurations)."""
+    # ---- nodes -------------------------------------------------------------------------------------
+    def nodes(self, solutions: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+        """Per goal, each posture and its 2π twins (joint by joint, within the limits) nearest to 0 and to
+        the nearest posture (modulo 2π) of each other goal: the straight edge from a twin to the posture it
+        was made for turns no joint by more than π when the limits allow it. (Twins toward every posture
+        of every other goal were measured too: ~12 per posture instead of ~3, a 30× slower tour search,
+        for tours rarely faster.)"""
         out = []
+        if not solutions:
+            return out
         for i, sols in enumerate(solutions):
-            cands: list[np.ndarray] = []
-            for s in sols:
-                for ref in (np.zeros_like(s), *(solutions[j][0] for j in range(len(solutions)) if j != i)):
-                    self._add_candidate(cands, shift_near(s, ref, self.lower, self.upper))
-            out.append(cands)
+            S = np.array(sols)  # (m, n) postures of goal i
+            refs = [np.zeros((len(S), S.shape[1]))]
+            for j, other in enumerate(solutions):
+                if j != i:
+                    O = np.array(other)
+                    d = np.abs((O[None, :, :] - S[:, None, :] + math.pi) % TWO_PI - math.pi).max(axis=2)
+                    refs.append(O[np.argmin(d, axis=1)])  # per posture of goal i, its nearest of goal j
+            R = np.stack(refs, axis=1)  # (m, r, n)
+            k = np.round((R - S[:, None, :]) / TWO_PI)  # turns toward each ref
+            cand = S[:, None, :] + k * TWO_PI
+            inside = (cand >= self.lower) & (cand <= self.upper)
+            cand = np.where(inside, cand, S[:, None, :])
+            flat = np.concatenate([S, cand.reshape(-1, S.shape[1])])  # the postures themselves first
+            _, first = np.unique(np.round(flat, 9), axis=0, return_index=True)
+            out.append([flat[j].copy() for j in sorted(first)])
         return out
 
+    def shifted(self, q: np.ndarray, joints: tuple[int, ...] = (0, 1, 2)) -> list[np.ndarray]:
+        """The 2π-shifted versions of q (within the limits) in the first three joints: going the other way
+        round at the base, shoulder or elbow often clears the robot's own links where the short way
+        hits them (measured: 8 of 18 failing tours of crowded tasks had an all-straight free tour among
+        these)."""
+        opts = [[q[j] + m * TWO_PI for m in (-1, 0, 1) if self.lower[j] <= q[j] + m * TWO_PI <= self.upper[j]]
+                for j in joints]
+        out = []
+        for values in itertools.product(*opts):
+            v = np.array(q, float)
+            v[list(joints)] = values
+            out.append(v)
+        return out
+
+    # ---- the search ---------------------------------------------------------------------------------
     @staticmethod
-    def _add_candidate(cands: list[np.ndarray], q: np.ndarray) -> bool:
-        if any(np.allclose(q, c) for c in cands):
-            return False
-        cands.append(q)
-        return True
+    def blocked(a: int, i: int, b: int, j: int, rec: EdgeRecord) -> float:
+        """The repair of the straight-only searches: a colliding edge cannot be used."""
+        return math.inf
 
-    def ranked_combinations(self, cands: list[list[np.ndarray]]):
-        """Every combination of one candidate per goal, by the tour's straight-line time (ascending):
-        yields (lower bound [s], index tuple). Vectorized: 10⁵ combinations rank in ~10 ms."""
-        n = len(cands)
-        shape = tuple(len(c) for c in cands)
-        T = []
-        for k in range(n):
-            A, B = np.array(cands[k - 1]), np.array(cands[k])
-            t = straight_line_times(np.repeat(A, len(B), axis=0), np.tile(B, (len(A), 1)), self.v_max, self.a_max)
-            T.append(np.asarray(t).reshape(len(A), len(B)))
-        if n == 1:
-            total = np.diagonal(T[0]).copy()
-        else:
-            total = np.zeros(shape)
-            for k in range(n):
-                view = [1] * n
-                view[k - 1], view[k] = shape[k - 1], shape[k]
-                total = total + T[k].reshape(view)
-        order = np.argsort(total, axis=None, kind="stable")
-        flat = total.ravel()
-        for i in order:
-            yield float(flat[i]), tuple(int(j) for j in np.unravel_index(i, shape))
-
-    def shifted_candidates(self, cands: list[list[np.ndarray]], joints: tuple[int, ...] = (0, 1, 2),
-                           max_combinations: int = 200_000) -> int:
-        """Add the 2π-shifted versions (within the limits) of each candidate in the first three
-        joints: going the other way round at the base, shoulder or elbow often clears the robot's own
-        links where the short way hits them (measured: 8 of 18 failing tours of crowded tasks had an
-        all-straight free tour among these). Skipped when the tour would have more than
-        ``max_combinations`` combinations. Returns how many were added."""
-        grown = []
-        for c in cands:
-            out = list(c)
-            for q in c:
-                opts = [[q[j] + m * TWO_PI for m in (-1, 0, 1)
-                         if self.lower[j] <= q[j] + m * TWO_PI <= self.upper[j]] for j in joints]
-                for values in itertools.product(*opts):
-                    v = np.array(q, float)
-                    v[list(joints)] = values
-                    self._add_candidate(out, v)
-            grown.append(out)
-        if math.prod(len(c) for c in grown) > max_combinations:
-            return 0
-        added = sum(len(g) - len(c) for g, c in zip(grown, cands))
-        for c, g in zip(cands, grown):
-            c[:] = g
-        return added
-
-    def seed_candidates(self, cands: list[list[np.ndarray]], more_solutions: MoreSolutions,
-                        stop: float) -> int:
-        """Add, per goal, IK solutions started from its neighbours' first configurations (each shifted
-        by 2π toward its seed). Returns how many were added. (Uniform starts here, measured, did not
-        help: the neighbour seeds are what makes short free edges.)"""
-        n, m = len(cands), self.options.seeded_starts
-        added = 0
-        originals = [list(c) for c in cands]
-        for k in range(n):
-            if time.process_time() > stop:
-                break
-            seeds = [q for j in sorted({(k - 1) % n, (k + 1) % n} - {k}) for q in originals[j][:m]]
-            for q, seed in zip(more_solutions(k, seeds), seeds):
-                if q is not None:
-                    added += self._add_candidate(cands[k], shift_near(q, seed, self.lower, self.upper))
-        return added
+    def search(self, graph: TourGraph, book: EdgeBook, repair, stop: float) -> Tour | None:
+        """The cheapest tour whose every edge is free or repaired: take the best tour under the current
+        costs, check its unchecked edges, hand each colliding one to ``repair(a, i, b, j, record)``
+        (which sets the record and returns the edge's new cost, inf when it cannot be used), and repeat
+        until the best tour's edges are all usable. None at ``stop`` or when no tour is left."""
+        usable = (Edge.FREE, Edge.VIA, Edge.KTO)
+        while time.process_time() <= stop:
+            tour = graph.best_tour()
+            if tour is None:
+                return None
+            edges = tour.edges()
+            # the coarse pass on every edge first (cheap, and certain when it finds a collision), the
+            # full check only for a tour that passes it
+            for fine in (False, True):
+                for e in edges:
+                    book.check(*e, coarse=not fine)
+                if any(book.record(*e).state is Edge.COLLIDING for e in edges):
+                    break
+            changed = False
+            for a, i, b, j in edges:
+                if time.process_time() > stop:
+                    return None
+                rec = book.record(a, i, b, j)
+                if rec.state in usable or rec.state is Edge.SCREENED:
+                    continue
+                cost = repair(a, i, b, j, rec)
+                graph.set_cost(a, i, b, j, cost)
+                changed = True
+                if repair is not self.blocked:
+                    break  # a repair attempt (costly) changed the tour: search again before the next
+            if not changed:
+                return tour
+        return None
 
     def plan(self, X_WB: RigidTransform | None, solutions: list[list[np.ndarray]], rng: np.random.Generator,
-             deadline: float | None = None, more_solutions: MoreSolutions | None = None) -> MotionResult:
-        """Choose configurations and collision-free segments for the closed tour.
+             deadline: float | None = None, free_order: bool = False) -> MotionResult:
+        """Choose the goal order (when ``free_order``), one configuration per goal and collision-free
+        segments for the closed tour.
 
         Args:
-            solutions: per goal (task order), collision-free IK solutions [rad].
+            solutions: per goal (task order), collision-free IK postures [rad].
+            rng: random numbers for via samples (the caller seeds it; see the module doc).
             deadline: absolute ``time.process_time()`` [s] after which planning gives up.
-            more_solutions: IK for goal i from given starts (see the module doc, step 3); optional.
+            free_order: choose the order of the goals too; otherwise they are visited in task order.
         """
         opt = self.options
         stop = time.process_time() + opt.time_limit
         if deadline is not None:
             stop = min(stop, deadline)
-        cands = self.candidates(solutions)
-        n = len(cands)
-        free_cache: dict[tuple, bool] = {}
-        checks = 0
-        seeded = 0
+        n = len(solutions)
+        graph = TourGraph(self.nodes(solutions), self.v_max, self.a_max,
+                          None if free_order else [tuple(range(n))])
+        if free_order and n > opt.exact_order_goals:
+            graph.orders()  # fixed now, on the straight-line bound
+        book = EdgeBook(self.scene, X_WB, graph)
+        budget = {"vias": opt.max_repairs, "kto": opt.max_kto}
 
-        def edge_free(k: int, ia: int, ib: int) -> bool:
-            nonlocal checks
-            key = (k, ia, ib)
-            if key not in free_cache:
-                checks += 1
-                free_cache[key] = self.scene.edge_free(X_WB, cands[(k - 1) % n][ia], cands[k][ib])
-            return free_cache[key]
+        def result(tour: Tour | None, reason: str = "") -> MotionResult:
+            nodes = [len(c) for c in graph.nodes]
+            if tour is None:
+                return MotionResult(False, reason=reason, edge_checks=book.checks, nodes=nodes)
+            segments, repairs = [], {}
+            for a, i, b, j in tour.edges():
+                pieces = self.segment(book, a, i, b, j, stop)
+                segments.append(pieces)
+                repairs[pieces[0].method] = repairs.get(pieces[0].method, 0) + 1
+            qs = [graph.nodes[g][k] for g, k in zip(tour.order, tour.nodes)]
+            return MotionResult(True, list(tour.order), qs, segments, tour.cost, "", repairs, book.checks, nodes)
 
-        def fail(reason: str) -> MotionResult:
-            return MotionResult(False, reason=reason, repairs=repairs, edge_checks=checks, seeded_solutions=seeded)
+        def via(a, i, b, j, rec) -> float:
+            if rec.state is not Edge.COLLIDING or budget["vias"] <= 0:
+                return math.inf
+            budget["vias"] -= 1
+            ka, ki, kb, kj = _key(a, i, b, j)
+            qa, qb = graph.nodes[ka][ki], graph.nodes[kb][kj]
+            way = self.via_path(X_WB, qa, qb, rng, stop)
+            if way is None:
+                rec.state = Edge.NO_VIA
+                return math.inf
+            rec.state, rec.repair = Edge.VIA, way
+            return self._path_time(way)
 
-        def straight() -> MotionResult | None:
-            # in lower-bound order, so the first all-free combination is the fastest
-            for lb, idx in combos:
-                if time.process_time() > stop:
-                    return None
-                if all(edge_free(k, idx[k - 1], idx[k]) for k in range(n)):
-                    qs = [cands[k][idx[k]] for k in range(n)]
-                    return MotionResult(True, qs, [[Piece(qs[k - 1], qs[k])] for k in range(n)], lb, "",
-                                        {"straight": n}, checks, seeded)
-            return None
+        def kto(a, i, b, j, rec) -> float:
+            if rec.state not in (Edge.COLLIDING, Edge.NO_VIA) or budget["kto"] <= 0:
+                return math.inf
+            budget["kto"] -= 1
+            ka, ki, kb, kj = _key(a, i, b, j)
+            qa, qb = graph.nodes[ka][ki], graph.nodes[kb][kj]
+            path = self.optimize(X_WB, [qa, qb])
+            if path is None:
+                rec.state = Edge.FAILED
+                return math.inf
+            rec.state, rec.repair = Edge.KTO, Piece(qa, qb, path, "kto")
+            return self._time(qa, qb)
 
-        repairs: dict[str, int] = {}
-        combos = self.ranked_combinations(cands)
-        if (found := straight()) is not None:
-            return found
-        if more_solutions is not None and opt.seeded_starts > 0 and time.process_time() < stop:
-            seeded = self.seed_candidates(cands, more_solutions, stop)
-            if seeded:
-                combos = self.ranked_combinations(cands)
-                if (found := straight()) is not None:
-                    return found
+        def reopen(states: tuple[Edge, ...]) -> None:
+            """Let edges in these states cost their straight-line time again (a repair may use them)."""
+            for (a, i, b, j), rec in book.records.items():
+                if rec.state in states:
+                    graph.set_cost(a, i, b, j, float(graph.straight(a, b)[i, j]))
+
+        first = graph.best_tour()
+        if first is None:
+            return result(None, "no tour")
+        if (found := self.search(graph, book, self.blocked, stop)) is not None:
+            return result(found)
+        reopen((Edge.COLLIDING,))
+        if (found := self.search(graph, book, via, stop)) is not None:
+            return result(found)
+        if opt.shifted and time.process_time() < stop:
+            for g, k in zip(first.order, first.nodes):
+                graph.add_nodes(g, self.shifted(graph.nodes[g][k]))
+            if (found := self.search(graph, book, self.blocked, stop)) is not None:
+                return result(found)
+        reopen((Edge.COLLIDING, Edge.NO_VIA))
+        if (found := self.search(graph, book, kto, stop)) is not None:
+            return result(found)
         if time.process_time() > stop:
-            return fail("motion time limit")
+            return result(None, "motion time limit")
+        return result(None, "no collision-free motion found")
 
-        # Feasibility first: via repairs of the best few combinations' colliding edges.
-        # per edge: its via path, a KTO Piece, None (no via; KTO not tried yet) or False (KTO failed too)
-        repaired: dict[tuple, list[np.ndarray] | Piece | None | bool] = {}
-        top = list(itertools.islice(self.ranked_combinations(cands), opt.max_combinations))
-
-        for last_resort in (False, True):
-            if last_resort and opt.shifted and time.process_time() < stop and self.shifted_candidates(cands):
-                combos = self.ranked_combinations(cands)  # indices of the old candidates are kept
-                if (found := straight()) is not None:
-                    return found
-            for lb, idx in top:
-                qs = [cands[k][idx[k]] for k in range(n)]
-                ways: list[list[np.ndarray] | Piece] = []
-                for k in range(n):
-                    if time.process_time() > stop:
-                        return fail("motion time limit")
-                    if edge_free(k, idx[k - 1], idx[k]):
-                        ways.append([qs[k - 1], qs[k]])
-                        continue
-                    key = (k, idx[k - 1], idx[k])
-                    if key not in repaired:
-                        repaired[key] = self.via_path(X_WB, qs[k - 1], qs[k], rng, stop)
-                    if repaired[key] is None and last_resort:
-                        path = self.optimize(X_WB, [qs[k - 1], qs[k]])
-                        repaired[key] = Piece(qs[k - 1], qs[k], path, "kto") if path is not None else False
-                    if not repaired[key]:
-                        break
-                    ways.append(repaired[key])
-                if len(ways) == n:
-                    segs = [self.finish(X_WB, w, stop) for w in ways]
-                    for pieces in segs:
-                        method = pieces[0].method
-                        repairs[method] = repairs.get(method, 0) + 1
-                    return MotionResult(True, qs, segs, lb, "", repairs, checks, seeded)
-        return fail("no collision-free motion found")
+    def segment(self, book: EdgeBook, a: int, i: int, b: int, j: int, stop: float) -> list[Piece]:
+        """The pieces that move from node i of goal a to node j of goal b: a straight line, a via path
+        (smoothed by KTO when that succeeds and is faster) or a KTO path."""
+        graph = book.graph
+        qa, qb = graph.nodes[a][i], graph.nodes[b][j]
+        rec = book.record(a, i, b, j)
+        forward = _key(a, i, b, j) == (a, i, b, j)
+        if rec.state is Edge.FREE:
+            return [Piece(qa, qb)]
+        if rec.state is Edge.KTO:
+            return [rec.repair if forward else _reverse_piece(rec.repair)]
+        way = list(rec.repair) if forward else list(rec.repair)[::-1]
+        return self.finish(X_WB=book.X_WB, way=way, stop=stop)
 
     def finish(self, X_WB, way: "list[np.ndarray] | Piece", stop: float) -> list[Piece]:
         """The pieces of one segment: a straight line, a via path smoothed by KTO when that succeeds

@@ -12,13 +12,21 @@ The stages follow the study's filter order (its Figure 2); each rejects early wi
 ``timing``             time-optimal rest-to-rest timing (``drake_bpo.timing``) and the sampled cycle
 =====================  =========================================================================
 
-The cost J is the cycle time [s] of the closed tour (last goal → goal 0 → … → last goal, a dwell at
-each goal); a failure at any stage costs ``failure_cost``. The solver never raises for a base pose: a
-failing Drake solve is a failed stage.
+The cost J is the cycle time [s] of the closed tour (the last goal visited → the first → … → the last,
+a dwell at each goal); a failure at any stage costs ``failure_cost``. Where the task leaves the order
+of the goals free (``allGoalsFulfilled``), the solver chooses it too (``SolverOptions.goal_order``).
+
+The cost is a function of the base pose: the same task, base pose and options give the same result in
+any process and after any history (the IK searches every posture from fixed starts, the tour search is
+exact and deterministic, and the random numbers of the via search are seeded from the pose itself, see
+:func:`pose_rng`). CPU-time limits are the one exception: an evaluation cut short by its ``timeout`` or
+by an optimizer's deadline fails where a longer one might not. The solver never raises for a base pose:
+a failing Drake solve is a failed stage.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -43,6 +51,10 @@ class SolverOptions:
         failure_cost: cost [s] of a base pose that fails any stage (the study: 20 s on simple, 50 s elsewhere).
         dwell: rest [s] at each goal (the published solution: ~0.1 s).
         timeout: CPU seconds [s] for one evaluation (the study: 10 s, 30 s on edge tasks).
+        goal_order: ``"task"``: the solver chooses the order of the goals where the task leaves it
+            free (``allGoalsFulfilled``) and keeps the task's order where it fixes it
+            (``allGoalsFulfilledInOrder``); ``"file"``: always the order of the task file (the study's
+            protocol).
         scene: collision-checker settings (padding [m] and edge step [rad]) used while planning.
         ik, motion: stage settings.
     """
@@ -50,10 +62,28 @@ class SolverOptions:
     failure_cost: float = 20.0
     dwell: float = 0.1
     timeout: float = 10.0
+    goal_order: str = "task"
     scene: SceneOptions = field(default_factory=lambda: SceneOptions(edge_step_size=0.02, env_padding=0.005,
                                                                      self_padding=0.005))
     ik: IKOptions = field(default_factory=IKOptions)
     motion: MotionOptions = field(default_factory=MotionOptions)
+
+    def __post_init__(self) -> None:
+        if self.goal_order not in GOAL_ORDERS:
+            raise ValueError(f"goal_order must be one of {', '.join(GOAL_ORDERS)}, but got {self.goal_order!r}")
+
+
+#: values of SolverOptions.goal_order
+GOAL_ORDERS = ("task", "file")
+
+
+def pose_rng(X_WB: RigidTransform) -> np.random.Generator:
+    """Random numbers for one evaluation, seeded from the base pose's 4×4 matrix rounded to 1e-9 (so
+    that the same pose read back from a file or typed as a rotation vector draws the same numbers, and a
+    pose 1 µm away draws others)."""
+    M = np.round(X_WB.GetAsMatrix4(), 9) + 0.0  # + 0.0: -0.0 and 0.0 alike
+    digest = hashlib.blake2b(np.ascontiguousarray(M).tobytes(), digest_size=8).digest()
+    return np.random.default_rng(int.from_bytes(digest, "little"))
 
 
 @dataclass
@@ -78,8 +108,9 @@ class Result:
         reason: why that stage failed ('' on success).
         X_WB: the evaluated base pose (world frame).
         stage_times: CPU seconds [s] spent per stage.
-        ik_solutions: per goal (task order), the IK configurations found [rad].
-        configurations: per goal, the configuration the tour uses [rad].
+        ik_solutions: per goal (task order), the collision-free IK postures found [rad].
+        order: the goal IDs in the order the tour visits them (the cycle starts and ends at the last).
+        configurations: per goal in visiting order, the configuration the tour uses [rad].
         trajectory: the sampled cycle on success.
         motion_methods: how many segments each method produced ('straight', 'kto', 'via', ...).
     """
@@ -91,6 +122,7 @@ class Result:
     X_WB: RigidTransform
     stage_times: dict[str, float] = field(default_factory=dict)
     ik_solutions: list[list[np.ndarray]] = field(default_factory=list)
+    order: list[str] = field(default_factory=list)
     configurations: list[np.ndarray] = field(default_factory=list)
     trajectory: Trajectory | None = None
     motion_methods: dict[str, int] = field(default_factory=dict)
@@ -111,6 +143,7 @@ class Result:
             "stage_cpu_s": {k: round(v, 6) for k, v in self.stage_times.items()},
             "cpu_s": round(self.cpu_time, 6),
             "ik_solutions_per_goal": [len(s) for s in self.ik_solutions],
+            "goal_order": list(self.order),
             "motion_methods": self.motion_methods,
         }
 
@@ -123,6 +156,8 @@ class Result:
                  "stage CPU times: " + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in self.stage_times.items())]
         if self.ik_solutions:
             lines.append(f"IK solutions per goal: {d['ik_solutions_per_goal']}")
+        if self.order:
+            lines.append("goal order: " + " -> ".join(self.order))
         if self.motion_methods:
             lines.append("motion: " + ", ".join(f"{k} {v}" for k, v in self.motion_methods.items()))
         return "\n".join(lines)
@@ -159,12 +194,12 @@ class TaskSolver:
         task: the task (goals must be of type ``reach``; others raise UnsupportedError here).
         spec: the robot; default the study's module order.
         options: stage settings.
-        seed: seed of the solver's own random numbers (IK restarts, via samples) when ``evaluate`` is
-            called without an ``rng``.
+
+    The result of :meth:`evaluate` depends on the task, the base pose and the options only (see the
+    module doc).
     """
 
-    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None,
-                 seed: int = 0):
+    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None):
         task.require_supported()
         self.task = task
         self.spec = spec or robot_spec()
@@ -174,7 +209,7 @@ class TaskSolver:
         self.motion = MotionPlanner(self.scene, self.options.motion)
         self.reach = reach_of(self.spec)
         self.goals = list(task.ordered_goals())
-        self.rng = np.random.default_rng(seed)
+        self.free_order = self.options.goal_order == "task" and not task.goal_order
         self.torque = "tau" in task.joint_limits
         self._base_bodies = {b.index() for b in self.scene.robot.bodies_per_module[0]}
 
@@ -207,16 +242,13 @@ class TaskSolver:
         return why
 
     # ---- the pipeline --------------------------------------------------------------------------------
-    def evaluate(self, X_WB: RigidTransform, rng: np.random.Generator | None = None,
-                 deadline: float | None = None) -> Result:
+    def evaluate(self, X_WB: RigidTransform, deadline: float | None = None) -> Result:
         """The cost of base pose X_WB (world frame); see the module doc for the stages.
 
         Args:
-            rng: random numbers for IK restarts and via samples (default: the solver's own).
             deadline: absolute ``time.process_time()`` [s] after which the stages give up (an
                 optimizer's budget); the solver's own ``timeout`` applies too.
         """
-        rng = rng if rng is not None else self.rng
         opt = self.options
         t_start = time.process_time()
         deadline = min(t_start + opt.timeout, deadline if deadline is not None else math.inf)
@@ -243,7 +275,7 @@ class TaskSolver:
         times["ik"] = times["collision_free_ik"] = 0.0
         solutions: list[list[np.ndarray]] = []
         for i, g in enumerate(self.goals):
-            r = self.ik.solve_goal(i, X_WB, rng, deadline)
+            r = self.ik.solve_goal(i, X_WB, deadline)
             times["ik"] += r.pose_seconds
             times["collision_free_ik"] += r.clearance_seconds
             solutions.append(r.solutions)
@@ -257,8 +289,7 @@ class TaskSolver:
 
         t0 = time.process_time()
         try:
-            plan = self.motion.plan(X_WB, solutions, rng, deadline,
-                                    more_solutions=lambda i, starts: self.ik.solve_from(i, X_WB, starts, deadline))
+            plan = self.motion.plan(X_WB, solutions, pose_rng(X_WB), deadline, free_order=self.free_order)
         except RuntimeError as e:  # a Drake failure inside a repair is a failed stage
             times["motion"] = time.process_time() - t0
             return done("motion", f"motion planning failed: {e}")
@@ -267,6 +298,7 @@ class TaskSolver:
         if not plan.success:
             return done("motion", plan.reason)
         res.configurations = plan.configurations
+        res.order = [self.goals[k].id for k in plan.order]
 
         t0 = time.process_time()
         cycle = self._time(X_WB, plan)
@@ -312,7 +344,7 @@ class TaskSolver:
                 parts.append(seg)
             segments.append(ChainSegment.of(parts))
         try:
-            return sample_cycle(segments, [g.id for g in self.goals], dwell=self.options.dwell,
+            return sample_cycle(segments, [self.goals[k].id for k in plan.order], dwell=self.options.dwell,
                                 time_step=self.task.time_step, align_to_step=True)
         except ValueError:
             return None

@@ -43,7 +43,7 @@ def evaluate_task(path: Path, samples: int, max_samples: int, rng: np.random.Gen
     from drake_bpo.validate import validate
 
     task = load_task(path)
-    solver = TaskSolver(task, seed=int(rng.integers(1 << 31)))
+    solver = TaskSolver(task)
     lo, hi = task.base.position_bounds()
     rows = []
     k = 0

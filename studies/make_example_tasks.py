@@ -75,10 +75,9 @@ def verify(task: dict, collision_free: bool = True, restarts: int = 30) -> list[
         from drake_bpo.task import task_from_dict
 
         scene = Scene(task_from_dict(task), fixed_base=X_WB)
-        ik = GoalIK(scene, IKOptions(restarts=restarts, max_solutions=1, time_per_goal=10.0))
-        rng = np.random.default_rng(0)
+        ik = GoalIK(scene, IKOptions(starts=restarts))
         for i, goal in enumerate(ik.goals):
-            res = ik.solve_goal(i, None, rng)
+            res = ik.solve_goal(i, None)
             if not res.solutions:
                 problems.append(f"{goal.id}: {res.reason}")
         return problems

@@ -60,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", type=Path, default=None, help="YAML of tuned hyperparameters")
     ap.add_argument("--ray", default=None, help="run on the Ray cluster at this address")
     ap.add_argument("--out", type=Path, default=None, help="results folder (default out/protocol_<scale>)")
+    ap.add_argument("--free-order", action="store_true",
+                    help="also run the grid with the goal order chosen by the solver (the study's runs keep "
+                         "the task file's order) and print the gain, in OUT/free_order")
     args = ap.parse_args(argv)
 
     from drake_bpo.study.report import default_paper_dir, write_report
@@ -75,8 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     budget = args.budget or proto["budget"]
     seeds = parse_seeds(args.seeds or proto["seeds"])
     out = args.out or ROOT / "out" / f"protocol_{args.scale}"
+    # the task file's goal order, as in the study (its numbers stay comparable); --free-order measures the rest
     specs = [RunSpec(t, o, s, seed, budget, default_failure_cost(task_set_of_file(t)),
-                     load_params(args.params, o) if args.params else {})
+                     load_params(args.params, o) if args.params else {}, goal_order="file")
              for t in tasks for o in args.optimizers for s in args.spaces for seed in seeds]
     print(f"{len(specs)} runs ({len(tasks)} tasks x {len(args.optimizers)} optimizers x {len(args.spaces)} spaces "
           f"x {len(seeds)} seeds), {budget:g} s CPU each, {args.workers} workers; results in {out}", flush=True)
@@ -87,7 +91,24 @@ def main(argv: list[str] | None = None) -> int:
     table = out / "report" / "table1.md"
     if table.is_file():
         print(table.read_text())
+    if args.free_order:
+        from dataclasses import replace
+
+        free = run_grid([replace(s, goal_order="task") for s in specs], out / "free_order", workers=args.workers,
+                        ray_address=args.ray)
+        print_free_order_gain(runs, free)
     return 0
+
+
+def print_free_order_gain(file_runs, free_runs) -> None:
+    """Mean best cycle time per optimizer over the runs solved in both goal orders, and the gain [%]."""
+    keys = ["task_file", "optimizer", "space", "seed"]
+    both = file_runs.merge(free_runs, on=keys, suffixes=("_file", "_free"))
+    both = both[both["success_file"].astype(bool) & both["success_free"].astype(bool)]
+    print("\nfree goal order against the task file's order (runs solved in both):")
+    for opt, g in both.groupby("optimizer"):
+        a, b = g["best_cost_file"].mean(), g["best_cost_free"].mean()
+        print(f"  {opt}: {a:.3f} s -> {b:.3f} s ({1 - b / a:+.1%}, {len(g)} runs)")
 
 
 if __name__ == "__main__":

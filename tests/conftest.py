@@ -70,6 +70,6 @@ def first_success(task, seed: int = 3, tries: int = 400):
 
     from drake_bpo.solver import TaskSolver
 
-    solver = TaskSolver(task, seed=seed)
+    solver = TaskSolver(task)
     _, result = first_pose(solver, np.random.default_rng(seed), lambda r: r.success, tries)
     return solver, result

@@ -404,8 +404,7 @@ def test_bundled_goals_have_collision_free_ik_at_the_hidden_base():
     for name in sorted(BUNDLED):
         path = example_task_path(name)
         scene = Scene(load_task(path), fixed_base=RigidTransform(hidden_base(path)))
-        ik = GoalIK(scene, IKOptions(restarts=30, max_solutions=1, time_per_goal=10.0))
-        rng = np.random.default_rng(0)
+        ik = GoalIK(scene, IKOptions(starts=30))
         for i, goal in enumerate(ik.goals):
-            res = ik.solve_goal(i, None, rng)
+            res = ik.solve_goal(i, None)
             assert res.solutions, f"{name} {goal.id}: {res.reason}"

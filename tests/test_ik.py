@@ -1,5 +1,5 @@
-"""The per-goal IK on a real scene: answers inside the shrunk tolerance, and offers of answers found
-elsewhere (taken without a SNOPT solve only when they pass the same tests)."""
+"""The per-goal IK on a real scene: every posture of a goal, found the same way whatever came before,
+each inside the goal's tolerance, distinct modulo 2π, and clear by the margin."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.ik import angular_distance
+from drake_bpo.ik import POSTURE_FLIPS, angular_distance
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from tests.conftest import first_pose, ik_feasible
@@ -17,7 +17,7 @@ from tests.conftest import first_pose, ik_feasible
 @pytest.fixture(scope="module")
 def feasible():
     """A solver, an IK-feasible base pose of the example task and its IK solutions per goal."""
-    solver = TaskSolver(load_task(example_task_path()), seed=2)
+    solver = TaskSolver(load_task(example_task_path()))
     X_WB, result = first_pose(solver, np.random.default_rng(2), ik_feasible, what="IK-feasible")
     return solver, X_WB, result.ik_solutions
 
@@ -25,43 +25,53 @@ def feasible():
 def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible):
     solver, X_WB, _ = feasible
     ik = solver.ik
-    ik.forget()
     for i, goal in enumerate(solver.goals):
-        r = ik.solve_goal(i, X_WB, np.random.default_rng(i))
-        assert r.solutions and r.attempts >= 1 and r.offered == 0
+        r = ik.solve_goal(i, X_WB)
+        assert r.solutions and r.attempts >= 1 and r.postures >= len(r.solutions)
         for k, q in enumerate(r.solutions):
             assert goal.contains(solver.scene.tcp_pose(X_WB, q))
             assert ik.accepts(i, X_WB, q) and ik.check(X_WB, q)[0] == ""
+            assert np.all(np.abs(q) <= np.pi + 1e-9)  # wrapped near 0 (the limits are ±2π)
             assert all(angular_distance(q, p) >= ik.options.distinct for p in r.solutions[:k])
 
 
-def test_an_accepted_offer_replaces_the_search_once(feasible):
-    solver, X_WB, sols = feasible
+def test_the_postures_do_not_depend_on_what_was_solved_before(feasible):
+    solver, X_WB, _ = feasible
     ik = solver.ik
-    ik.forget()
-    q = sols[0][0]
-    ik.offer(0, X_WB, [q, q + 1e-4])  # the second is the same posture: not distinct
-    r = ik.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert (r.offered, r.attempts, len(r.solutions)) == (1, 0, 1)
-    np.testing.assert_array_equal(r.solutions[0], q)
-    again = ik.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert again.offered == 0 and again.attempts >= 1
+    first = [ik.postures(i, X_WB)[0] for i in range(len(solver.goals))]
+    ik.postures(0, RigidTransform(X_WB.translation() + [0.05, -0.03, 0.02]))  # some other history
+    fresh = TaskSolver(solver.task).ik
+    for i in range(len(solver.goals)):
+        again, other = ik.postures(i, X_WB)[0], fresh.postures(i, X_WB)[0]
+        assert len(again) == len(other) == len(first[i])
+        for a, b, c in zip(first[i], again, other):
+            np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(a, c)
 
 
-def test_an_offer_off_the_goal_or_for_another_base_is_not_taken(feasible):
-    solver, X_WB, sols = feasible
+def test_the_posture_search_finds_what_a_long_random_search_finds(feasible):
+    """Against 60 uniform random starts of the same pose program at the same base: no posture missed."""
+    solver, X_WB, _ = feasible
     ik = solver.ik
-    q = sols[0][0]
-    off = q.copy()
-    off[0] += 0.05  # swings the TCP by centimetres: outside the goal's tolerance
-    assert ik.accepts(0, X_WB, q) and not ik.accepts(0, X_WB, off)
-    ik.forget()
-    ik.offer(0, X_WB, [off])
-    r = ik.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert r.offered == 0 and r.attempts >= 1 and r.solutions  # it was a start, then SNOPT
-    assert all(ik.accepts(0, X_WB, s) for s in r.solutions)
-    ik.forget()
-    ik.offer(0, X_WB, [q])
-    moved = RigidTransform(X_WB.translation() + [0.01, 0.0, 0.0])
-    r = ik.solve_goal(0, moved, np.random.default_rng(0))
-    assert r.offered == 0 and r.attempts >= 1
+    lim = solver.scene.limits
+    rng = np.random.default_rng(7)
+    for i in range(len(solver.goals)):
+        found, solves = ik.postures(i, X_WB)
+        assert found and solves <= ik.options.starts + ik.options.flip_solves
+        prog = ik._program(i, False)
+        long: list[np.ndarray] = []
+        for q0 in rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi), (60, 6)):
+            q = prog.solve(X_WB, q0)
+            if q is not None and not any(angular_distance(q, p) < ik.options.distinct for p in long):
+                long.append(q)
+        missed = [q for q in long if not any(angular_distance(q, p) < ik.options.distinct for p in found)]
+        assert not missed, f"goal {i}: {len(missed)} of {len(long)} postures missed"
+
+
+def test_posture_flips_are_involutions_modulo_two_pi():
+    """Each flip applied twice gives back the posture (modulo 2π): the flips generate the 8 postures."""
+    q = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 1.3])
+    assert len(POSTURE_FLIPS) == 7
+    for flip in POSTURE_FLIPS:
+        assert angular_distance(flip(flip(q)), q) < 1e-12
+        assert angular_distance(flip(q), q) > 0.3

@@ -1,16 +1,20 @@
-"""The motion stage on real scenes: the coarse edge screen never changes a verdict, retract and
-seeded-IK configurations are what they claim, and tours that needed repairs (vias, KTO) pass the
-independent validator."""
+"""The motion stage: the tour search is exact (against enumeration), the coarse edge screen never
+changes a verdict, retract configurations are what they claim, and tours that needed repairs (vias,
+KTO) pass the independent validator."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
 from drake_bpo.generate import example_task_path
+from drake_bpo.motion import Piece, TourGraph, _reverse_piece, best_cycle, cyclic_orders, held_karp_order
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
+from drake_bpo.timing import straight_line_time
 from drake_bpo.validate import validate
 from tests.conftest import SIMPLE, first_pose, ik_feasible, needs_bpo24
 
@@ -18,7 +22,7 @@ from tests.conftest import SIMPLE, first_pose, ik_feasible, needs_bpo24
 @pytest.fixture(scope="module")
 def example():
     task = load_task(example_task_path())
-    return task, TaskSolver(task, seed=5)
+    return task, TaskSolver(task)
 
 
 def feasible_ik(solver, rng):
@@ -60,19 +64,86 @@ def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example
         assert scene.collision_free(X_WB, c)
 
 
-def test_seeded_ik_solutions_reach_their_goal_collision_free(example):
-    task, solver = example
-    scene = solver.scene
-    X_WB, sols = feasible_ik(solver, np.random.default_rng(2))
-    for i, goal in enumerate(solver.goals):
-        seeds = [s for k, ss in enumerate(sols) if k != i for s in ss]
-        answers = solver.ik.solve_from(i, X_WB, seeds)
-        assert len(answers) == len(seeds)
-        assert any(a is not None for a in answers)
-        for q in answers:
-            if q is not None:
-                assert goal.tolerance.contains(goal.X_WG, scene.tcp_pose(X_WB, q))
-                assert scene.collision_free(X_WB, q)
+def _brute_cycle(mats):
+    """The cheapest closed walk through the layers by enumeration (reference for best_cycle)."""
+    best = (np.inf, None)
+    for nodes in itertools.product(*(range(m.shape[0]) for m in mats)):
+        n = len(nodes)
+        c = sum(mats[k][nodes[k], nodes[(k + 1) % n]] for k in range(n))
+        if c < best[0] - 1e-12:
+            best = (c, list(nodes))
+    return best
+
+
+@pytest.mark.parametrize("sizes", [(3,), (2, 4), (3, 1, 4), (2, 3, 4, 2, 3)])
+def test_best_cycle_is_the_cheapest_closed_walk(sizes):
+    rng = np.random.default_rng(len(sizes))
+    n = len(sizes)
+    mats = [rng.uniform(0.1, 2.0, (sizes[k], sizes[(k + 1) % n])) for k in range(n)]
+    if n > 1:
+        mats[0][0, :] = np.inf  # a blocked edge must be avoided
+    value, nodes = best_cycle(mats)
+    ref_value, ref_nodes = _brute_cycle(mats)
+    assert value == pytest.approx(ref_value, rel=1e-12)
+    assert nodes == ref_nodes
+
+
+def test_cyclic_orders_and_held_karp():
+    assert [len(cyclic_orders(n)) for n in range(1, 8)] == [1, 1, 1, 3, 12, 60, 360]
+    rng = np.random.default_rng(3)
+    P = rng.uniform(-1, 1, (7, 2))
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+
+    def length(o):
+        return sum(D[o[k - 1], o[k]] for k in range(len(o)))
+
+    best = min(cyclic_orders(7), key=length)
+    assert length(held_karp_order(D)) == pytest.approx(length(best), rel=1e-12)
+
+
+def test_the_tour_graph_finds_the_best_order_and_nodes_and_avoids_blocked_edges():
+    """A free order over 5 goals with 2–3 nodes each, against enumeration of every order and node
+    choice; then with the best tour's first edge blocked."""
+    rng = np.random.default_rng(5)
+    v, a = np.full(6, 2.0), np.full(6, 1.0)
+    nodes = [[rng.uniform(-2, 2, 6) for _ in range(int(rng.integers(2, 4)))] for _ in range(5)]
+    graph = TourGraph([list(x) for x in nodes], v, a, None)
+
+    def brute(blocked=()):
+        best = (np.inf, None)
+        for order in cyclic_orders(5):
+            for choice in itertools.product(*(range(len(nodes[g])) for g in order)):
+                c = 0.0
+                for k in range(5):
+                    ga, gb, i, j = order[k - 1], order[k], choice[k - 1], choice[k]
+                    key = (ga, i, gb, j) if ga < gb else (gb, j, ga, i)
+                    c += np.inf if key in blocked else straight_line_time(nodes[ga][i], nodes[gb][j], v, a)
+                if c < best[0] - 1e-12:
+                    best = (c, (order, list(choice)))
+        return best
+
+    tour = graph.best_tour()
+    value, _ = brute()
+    assert tour.cost == pytest.approx(value, rel=1e-12)
+    a0, i0, b0, j0 = tour.edges()[0]
+    graph.set_cost(a0, i0, b0, j0, np.inf)
+    blocked = {(a0, i0, b0, j0) if a0 < b0 else (b0, j0, a0, i0)}
+    again = graph.best_tour()
+    assert again.cost == pytest.approx(brute(blocked)[0], rel=1e-12)
+    assert (a0, i0, b0, j0) not in again.edges() and (b0, j0, a0, i0) not in again.edges()
+
+
+def test_a_reversed_kto_piece_runs_the_same_path_backwards():
+    from pydrake.trajectories import BsplineTrajectory
+
+    basis = BsplineBasis(4, 6, KnotVectorType.kClampedUniform, 0.0, 1.0)
+    ctrl = [np.array([[k], [k * k], [1.0 - k]], float) for k in range(6)]
+    path = BsplineTrajectory(basis, ctrl)
+    piece = Piece(ctrl[0].ravel(), ctrl[-1].ravel(), path, "kto")
+    back = _reverse_piece(piece)
+    for s in np.linspace(0, 1, 7):
+        np.testing.assert_allclose(back.path.value(s), path.value(1 - s), atol=1e-12)
+    np.testing.assert_array_equal(back.q_start, piece.q_end)
 
 
 @needs_bpo24
@@ -80,7 +151,7 @@ def test_tours_with_repaired_segments_pass_the_validator():
     """Task 20 of the tuning set is crowded: many IK-feasible base poses need vias. Every success
     that used one (with or without KTO smoothing) must pass the validator."""
     task = load_task(SIMPLE / "20.json")
-    solver = TaskSolver(task, seed=11)
+    solver = TaskSolver(task)
     rng = np.random.default_rng(11)
     lo, hi = task.base.position_bounds()
     repaired = []

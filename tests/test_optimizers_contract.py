@@ -185,7 +185,7 @@ INVALID = {
            ("ask_strategy", "cl_median"), ("batch_size", 0)],
     "sgd": [("lr", 0), ("beta1", 1.0), ("beta2", -0.1), ("damping", 0), ("max_ik_step", 0), ("local_ik_iter", 0),
             ("start_tries", 0), ("extra_postures", -1), ("screen_collisions", "no"), ("descents_per_ask", 0),
-            ("offer_postures", "yes")],
+            ("offer_postures", True)],
 }
 
 

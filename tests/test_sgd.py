@@ -8,7 +8,6 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_bpo.generate import example_task_path
 from drake_bpo.optimizers import Budget, make_optimizer, run
-from drake_bpo.ik import angular_distance
 from drake_bpo.optimizers.sgd import AdamSGD, delta_and_gradient, pose_distance
 from drake_bpo.solver import TaskSolver
 from drake_bpo.space import make_space
@@ -18,7 +17,7 @@ from tests.conftest import first_pose, ik_feasible
 
 @pytest.fixture(scope="module")
 def solver() -> TaskSolver:
-    return TaskSolver(load_task(example_task_path()), seed=0)
+    return TaskSolver(load_task(example_task_path()))
 
 
 @pytest.mark.parametrize("space_name", ["xyz", "xyz_rotvec"])
@@ -59,7 +58,6 @@ def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
     from drake_bpo.validate import validate
 
     def candidates(seed):
-        solver.ik.forget()
         opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=seed, solver=solver)
         return run(opt, solver, Budget(60.0), max_evals=6)
 
@@ -82,43 +80,11 @@ def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
     assert np.mean(results) >= 0.6, np.mean(results)
 
 
-def test_ask_hands_collision_free_postures_to_the_solver_ik(solver):
+def test_the_cost_of_an_sgd_candidate_does_not_depend_on_who_proposed_it(solver):
+    """SGD hands the solver nothing: its candidate costs what a fresh solver computes there."""
     opt = make_optimizer("sgd", make_space("xyz_rotvec", solver.task), seed=5, solver=solver)
-    solver.ik.forget()
-    x = opt.ask()
-    X_WB = opt.space.to_pose(x)
-    assert opt.converged >= 1 and set(solver.ik.warm) == set(range(len(solver.goals)))
-    for i, goal in enumerate(solver.goals):
-        for q in solver.ik.warm[i]:
-            assert goal.tolerance.contains(goal.X_WG, solver.scene.tcp_pose(X_WB, q))
-            assert solver.scene.collision_free(X_WB, q)
-    # the settled postures are offered: the solver's IK takes them without solving again
-    rng = np.random.default_rng(0)
-    for i, goal in enumerate(solver.goals):
-        r = solver.ik.solve_goal(i, X_WB, rng)
-        assert r.offered >= 1 and r.attempts == 0, (i, r.reason)
-        for q in r.solutions:
-            assert goal.contains(solver.scene.tcp_pose(X_WB, q)) and solver.ik.check(X_WB, q)[0] == ""
-
-
-def test_settle_brings_a_converged_posture_inside_the_shrunk_tolerance(solver):
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=6, solver=solver)
-    x, qs = None, None
-    for _ in range(20):
-        x, qs = opt.descend()
-        if qs is not None:
-            break
-    assert qs is not None, "no descent converged in 20 tries"
-    X_WB = opt.space.to_pose(x)
-    for i, goal in enumerate(solver.goals):
-        q = opt.settle(i, X_WB, qs[i])
-        assert q is not None and solver.ik.accepts(i, X_WB, q)
-        assert angular_distance(q, qs[i]) < 0.1  # a few small steps, the same posture
-
-
-def test_the_plain_variant_only_warm_starts_the_solver_ik(solver):
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=5, solver=solver, **AdamSGD.PLAIN)
-    solver.ik.forget()
     X_WB = opt.space.to_pose(opt.ask())
-    r = solver.ik.solve_goal(0, X_WB, np.random.default_rng(0))
-    assert r.offered == 0 and r.attempts >= 1
+    assert opt.converged >= 1
+    r = solver.evaluate(X_WB)
+    fresh = TaskSolver(solver.task).evaluate(X_WB)
+    assert (r.success, r.cost, r.stage, r.reason) == (fresh.success, fresh.cost, fresh.stage, fresh.reason)

@@ -36,9 +36,11 @@ def test_a_success_is_valid_and_consistent(solved):
     assert report.valid, report.text()
     tr = result.trajectory
     assert result.cost == pytest.approx(tr.t[-1])
-    # Each goal's configuration puts the TCP inside the goal's tolerance.
-    for goal, q in zip(task.ordered_goals(), result.configurations):
-        assert goal.contains(solver.scene.tcp_pose(result.X_WB, q))
+    # Each goal's configuration (in visiting order) puts the TCP inside the goal's tolerance.
+    by_id = {g.id: g for g in task.goals}
+    assert sorted(result.order) == sorted(by_id) and list(solution.goal2time) == result.order
+    for goal_id, q in zip(result.order, result.configurations):
+        assert by_id[goal_id].contains(solver.scene.tcp_pose(result.X_WB, q))
     # Every stage reports its CPU time.
     assert set(result.stage_times) == set(STAGES)
 
@@ -145,7 +147,7 @@ def test_unsupported_goals_are_refused_at_construction():
 @needs_bpo24
 def test_the_solver_never_raises_on_poses_inside_the_box():
     task = load_task(SIMPLE / "4.json")  # goal-2 lies 1 mm from a cube: hard IK
-    solver = TaskSolver(task, seed=1)
+    solver = TaskSolver(task)
     rng = np.random.default_rng(1)
     lo, hi = task.base.position_bounds()
     stages = set()
@@ -154,3 +156,74 @@ def test_the_solver_never_raises_on_poses_inside_the_box():
         stages.add(r.stage)
         assert r.cost == (r.cost if r.success else solver.options.failure_cost)
     assert stages <= set(STAGES) | {"done"}
+
+
+def test_the_cost_is_a_function_of_the_base(solved, tmp_path):
+    """The same base pose costs the same after other evaluations, in a fresh solver, and in a fresh
+    ``drake-bpo evaluate --base-of`` process; the tour is the same too."""
+    import json
+
+    task, solver, result = solved
+    rng = np.random.default_rng(5)
+    lo, hi = task.base.position_bounds()
+    for _ in range(5):  # some history
+        solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
+    again = solver.evaluate(result.X_WB)
+    fresh = TaskSolver(task).evaluate(result.X_WB)
+    for r in (again, fresh):
+        assert r.success and r.cost == result.cost and r.order == result.order
+        np.testing.assert_array_equal(r.trajectory.q, result.trajectory.q)
+    path = tmp_path / "solution.json"
+    write_solution(result.to_solution(solver), path)
+    out = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "evaluate", str(example_task_path()), "--base-of",
+                          str(path), "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert abs(json.loads(out.stdout)["cost_s"] - result.cost) <= 1e-6
+
+
+def _hard_example_success(goal_order: str = "task", order=None):
+    """(task, solver, result): the first success of the bundled 5-goal example among seeded base poses,
+    with the given solver goal order and, if ``order`` is given, that order required by the task."""
+    import json
+
+    from drake_bpo.solver import SolverOptions
+    from drake_bpo.task import task_from_dict
+
+    data = json.loads(example_task_path("hard_0").read_text())
+    if order is not None:
+        data["constraints"] = [c for c in data["constraints"] if c["type"] != "allGoalsFulfilled"]
+        data["constraints"].append({"type": "allGoalsFulfilledInOrder", "order": list(order)})
+    task = task_from_dict(data)
+    solver = TaskSolver(task, options=SolverOptions(goal_order=goal_order))
+    rng = np.random.default_rng(4)
+    lo, hi = task.base.position_bounds()
+    for _ in range(300):
+        r = solver.evaluate(RigidTransform(rng.uniform(lo, hi)))
+        if r.success:
+            return task, solver, r
+    pytest.fail("no success among 300 base poses of the 5-goal example")
+
+
+def test_a_free_goal_order_is_chosen_and_never_slower_on_straight_tours():
+    task, solver, free = _hard_example_success("task")
+    assert validate(task, free.to_solution(solver)).valid
+    from drake_bpo.solver import SolverOptions
+
+    file_order = TaskSolver(task, options=SolverOptions(goal_order="file")).evaluate(free.X_WB)
+    assert file_order.order == [g.id for g in task.ordered_goals()]
+    if file_order.success and set(file_order.motion_methods) == set(free.motion_methods) == {"straight"}:
+        assert free.cost <= file_order.cost + 1e-9  # the free search includes the file's order
+
+
+def test_a_required_goal_order_is_kept_and_enforced():
+    ids = [g["ID"] for g in __import__("json").loads(example_task_path("hard_0").read_text())["goals"]]
+    order = ids[::-1][1:] + ids[-1:]  # another order than the file's
+    task, solver, r = _hard_example_success("task", order)
+    assert r.order == order
+    sol = r.to_solution(solver)
+    assert validate(task, sol).valid
+    t = dict(sol.goal2time)
+    first, second = order[0], order[1]
+    t[first], t[second] = t[second], t[first]  # claim the first two goals the other way round
+    reasons = validate(task, _corrupt(sol, goal2time=t)).reasons
+    assert any("order" in r for r in reasons), reasons

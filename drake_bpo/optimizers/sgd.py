@@ -14,10 +14,10 @@ its parameters are the candidate that ``ask`` returns and the task solver scores
 restarts from a new random base: by default the first uniform sample that passes the solver's cheap
 reach test (``start_tries``), so that descents start where the goals can be reached.
 
-The IK work of the descent is not thrown away: its configurations, and a few more DLS postures per goal
-(``extra_postures``), are offered to the solver's IK as answers (``offer_postures``; the solver checks
-them as it checks its own, see :meth:`drake_bpo.ik.GoalIK.offer`), so scoring an SGD candidate costs
-little more than its motion and timing stages.
+The descent's postures, and a few more DLS postures per goal (``extra_postures``), screen the candidate
+(``screen_collisions``): a descent with no collision-free posture for some goal is dropped and the next one
+started, since the solver's collision-free IK would most likely fail there. The solver scores a candidate
+as it scores any base pose: its cost does not depend on who proposed it (``drake_bpo.solver``).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from drake_bpo.ik import angular_distance, dls_step
 from drake_bpo.optimizers.base import Optimizer, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
+DISTINCT = 0.3  # two screen postures are distinct when a joint differs by more than this [rad] modulo 2π
 
 
 def pose_distance(X_WT: RigidTransform, X_WG: RigidTransform) -> float:
@@ -99,23 +100,18 @@ class AdamSGD(Optimizer):
     the largest joint move of one IK step [rad], ``start_tries``:
     a descent starts at the first of up to this many uniform samples that passes the solver's cheap
     reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start),
-    ``extra_postures`` (further DLS postures per goal handed to the solver's IK), ``screen_collisions``
-    (drop descents with no collision-free posture for some goal), ``descents_per_ask`` and
-    ``offer_postures`` (the postures become the solver's IK answers when its pose program accepts them,
-    else they are only its first starts). With ``start_tries=1, extra_postures=0,
-    screen_collisions=False, descents_per_ask=1, offer_postures=False`` it is the study's plain variant."""
+    ``extra_postures`` (further DLS postures per goal for the screen), ``screen_collisions`` (drop
+    descents with no collision-free posture for some goal) and ``descents_per_ask``. With
+    ``start_tries=1, extra_postures=0, screen_collisions=False, descents_per_ask=1`` it is the study's
+    plain variant."""
 
     name = "sgd"
     needs_solver = True
     defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
                 "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
-                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4,
-                "offer_postures": True}
+                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4}
     #: the hyperparameters that make the study's plain variant
-    PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1,
-             "offer_postures": False}
-    #: DLS steps that may follow convergence to bring a posture inside the IK's shrunk tolerance
-    SETTLE_STEPS = 5
+    PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1}
 
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
@@ -131,9 +127,8 @@ class AdamSGD(Optimizer):
                 raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
         if int(p["extra_postures"]) < 0:
             raise ValueError(f"sgd: extra_postures must be at least 0, but got {p['extra_postures']!r}")
-        for key in ("screen_collisions", "offer_postures"):
-            if not isinstance(p[key], (bool, np.bool_)):
-                raise ValueError(f"sgd: {key} must be true or false, but got {p[key]!r}")
+        if not isinstance(p["screen_collisions"], (bool, np.bool_)):
+            raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
         self.scene = solver.scene if solver is not None else None
         self.goals = list(solver.goals) if solver is not None else []
         self._ctx = self.scene.diagram.CreateDefaultContext() if self.scene is not None else None
@@ -163,19 +158,6 @@ class AdamSGD(Optimizer):
         _, X_WT = self._tcp(X_WB, q)
         return q, bool(tol.contains(goal.X_WG, X_WT))
 
-    def settle(self, i: int, X_WB: RigidTransform, q: np.ndarray) -> np.ndarray | None:
-        """q after at most ``SETTLE_STEPS`` more DLS steps toward goal i, once the solver's pose-only IK
-        program accepts it (TCP inside half the tolerance: the descent stops at the full tolerance);
-        None when it does not get there. Near a solution each step cuts the error by orders of
-        magnitude, so one or two steps (~0.06 ms each) usually do."""
-        ik, goal = self.solver.ik, self.goals[i]
-        for _ in range(self.SETTLE_STEPS):
-            if ik.accepts(i, X_WB, q):
-                return q
-            q = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, self.params["damping"],
-                         self.params["max_ik_step"])[0]
-        return q if ik.accepts(i, X_WB, q) else None
-
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
         """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
         random starts (distinct as the solver's IK counts it, 0.3 rad by default). With
@@ -190,7 +172,7 @@ class AdamSGD(Optimizer):
             found = [qs[i].copy()]
             for _ in range(int(self.params["extra_postures"])):
                 q, ok = self.ik_steps(X_WB, goal, self.rng.uniform(lo, hi), self.params["local_ik_iter"])
-                if ok and all(angular_distance(q, s) > self.solver.ik.options.distinct for s in found):
+                if ok and all(angular_distance(q, s) > DISTINCT for s in found):
                     found.append(q)
             if screen:
                 found = [q for q in found if self.scene.collision_free(X_WB, q)]
@@ -248,22 +230,13 @@ class AdamSGD(Optimizer):
     def ask(self) -> np.ndarray:
         """The next candidate: the end of a descent whose IK converged for every goal (and, with
         ``screen_collisions``, has a collision-free posture per goal), after at most
-        ``descents_per_ask`` descents; the last descent's end otherwise. The postures found become the
-        solver's first IK starts for the candidate and, with ``offer_postures``, its IK answers
-        (:meth:`GoalIK.offer`): the solver then checks them (margin, torque) instead of solving again,
-        which saves most of the IK stage (see ``studies/profile_first_success.py``)."""
+        ``descents_per_ask`` descents; the last descent's end otherwise."""
+        x = None
         for _ in range(int(self.params["descents_per_ask"])):
             x, qs = self.descend()
             if qs is None:
                 continue
-            X_WB = self.space.to_pose(x)
-            found = self.postures(X_WB, qs)
-            if found is None:
+            if self.postures(self.space.to_pose(x), qs) is None:
                 continue
-            ik = self.solver.ik
-            for i, starts in enumerate(found):
-                ik.warm[i] = starts
-                if self.params["offer_postures"]:
-                    ik.offer(i, X_WB, [q for q in (self.settle(i, X_WB, s) for s in starts) if q is not None])
             return x
         return x

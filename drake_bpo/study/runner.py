@@ -66,7 +66,7 @@ STATUSES = ("ok", "error", "crashed", "timeout")
 #: the columns of the runs table (one flat record per run), in order
 RUN_COLUMNS = (
     "run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s", "failure_cost",
-    "params", "status", "error", "success", "best_cost", "first_success_cpu_s", "best_cpu_s", "best_eval",
+    "goal_order", "params", "status", "error", "success", "best_cost", "first_success_cpu_s", "best_cpu_s", "best_eval",
     "n_evals", "cpu_s", "wall_s", "stopped", "valid", "invalid_reasons", "best_params", "exitcode",
     "hostname", "pid", "started", "finished",
 )
@@ -124,6 +124,8 @@ class RunSpec:
         budget_s: CPU-time budget of the run [s] (``time.process_time``).
         failure_cost: cost of a failed base pose [s].
         params: the optimizer's hyperparameters (default: its own defaults).
+        goal_order: ``task`` (the solver chooses the order where the task leaves it free) or ``file``
+            (always the task file's order, the study's protocol); see ``SolverOptions.goal_order``.
     """
 
     task_file: Path
@@ -133,6 +135,7 @@ class RunSpec:
     budget_s: float
     failure_cost: float
     params: dict = field(default_factory=dict)
+    goal_order: str = "task"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "task_file", Path(self.task_file))
@@ -144,6 +147,10 @@ class RunSpec:
             raise ValueError(f"RunSpec: budget_s must be positive, but got {self.budget_s=}")
         if not self.failure_cost > 0:
             raise ValueError(f"RunSpec: failure_cost must be positive, but got {self.failure_cost=}")
+        from drake_bpo.solver import GOAL_ORDERS
+
+        if self.goal_order not in GOAL_ORDERS:
+            raise ValueError(f"RunSpec: goal_order must be one of {GOAL_ORDERS}, but got {self.goal_order!r}")
 
     __hash__ = None  # params is a dict
 
@@ -162,14 +169,15 @@ class RunSpec:
         """``<task>__<optimizer>__<space>__s<seed>__<hash>``: readable and deterministic. ``<task>`` is the
         last two parts of the task ID (without ``variable_base*`` and ``with_torque``; the file stem when
         the file cannot be read); the 8-hex ``<hash>``
-        covers the task file's content, the budget, the failure cost and the hyperparameters."""
+        covers the task file's content, the budget, the failure cost, the hyperparameters and the goal
+        order."""
         digest, task_id = task_fingerprint(self.task_file)
         if task_id:  # the last two telling parts: 3g_3o-0, Case2b-Schunk_DMU_125P_0, edge_case-oven_hard_0
             parts = [p for p in task_id.split("/") if p and not p.startswith("variable_base") and p != "with_torque"]
             name = "-".join(parts[-2:]) or task_id
         else:
             name = self.task_file.stem
-        key = json.dumps([digest, repr(self.budget_s), repr(self.failure_cost), self.params_json])
+        key = json.dumps([digest, repr(self.budget_s), repr(self.failure_cost), self.params_json, self.goal_order])
         h = hashlib.sha1(key.encode()).hexdigest()[:8]
         return f"{_slug(name)}__{_slug(self.optimizer)}__{_slug(self.space)}__s{self.seed}__{h}"
 
@@ -294,7 +302,7 @@ def _base_record(spec: RunSpec) -> dict[str, Any]:
         "run_id": spec.run_id, "task_id": task_id, "task_file": str(spec.task_file),
         "task_set": task_set(task_id) if task_id else task_set(spec.task_file.as_posix()),
         "optimizer": spec.optimizer, "space": spec.space, "seed": spec.seed, "budget_s": spec.budget_s,
-        "failure_cost": spec.failure_cost, "params": spec.params_json, "status": None, "error": "",
+        "failure_cost": spec.failure_cost, "goal_order": spec.goal_order, "params": spec.params_json, "status": None, "error": "",
         "success": False, "best_cost": spec.failure_cost, "first_success_cpu_s": math.nan,
         "best_cpu_s": math.nan, "best_eval": None, "n_evals": 0, "cpu_s": math.nan, "wall_s": math.nan,
         "stopped": "", "valid": None, "invalid_reasons": "", "best_params": "", "exitcode": None,
@@ -393,7 +401,7 @@ def _perform(spec: RunSpec, run_dir: Path, rec: dict) -> None:
     rec["task_id"], rec["task_set"] = task.id, task_set(task)
     task.require_supported()
     result, solver = solve_task(task, spec.optimizer, spec.space, spec.budget_s, spec.seed,
-                                failure_cost=spec.failure_cost, params=spec.params,
+                                failure_cost=spec.failure_cost, params=spec.params, goal_order=spec.goal_order,
                                 trace_path=run_dir / "trace.csv")
     if result.stopped == "interrupted":
         raise KeyboardInterrupt
@@ -914,7 +922,7 @@ def bench_cli(args) -> int:
             return 2
     specs = [RunSpec(t, o, sp, s, args.budget,
                      args.failure_cost if args.failure_cost is not None else default_failure_cost(task_set_of_file(t)),
-                     params[o])
+                     params[o], getattr(args, "goal_order", "task"))
              for t in tasks for o in optimizers for sp in spaces for s in seeds]
     out: Path = args.out
     where = f"on Ray at {args.ray}" if args.ray else f"{args.workers or os.cpu_count()} local workers"

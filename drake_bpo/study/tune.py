@@ -153,23 +153,18 @@ class SolveEvaluator:
     """The real evaluation: one ``solve_task`` run of the optimizer on a task with the given
     hyperparameters, its budget ``budget_s`` [s] of CPU time.
 
-    The task's solver is shared across trials (see :func:`task_solver`); before each run its IK warm
-    starts and pending offers are cleared (``GoalIK.forget``) and its random generator is reseeded, so
-    every run starts from the same state and trials stay independent of each other and of their
-    order."""
+    The task's solver is shared across trials (see :func:`task_solver`); it keeps no state between
+    evaluations (a base pose's cost is a function of the pose), so trials stay independent of each
+    other and of their order."""
 
     def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
         self.optimizer, self.space = optimizer, space
         self.budget_s, self.failure_cost, self.seed = float(budget_s), float(failure_cost), int(seed)
 
     def __call__(self, path: Path, params: dict) -> TaskScore:
-        import numpy as np
-
         from drake_bpo.optimizers.run import solve_task
 
         task, solver = task_solver(path, self.failure_cost)
-        solver.ik.forget()
-        solver.rng = np.random.default_rng(self.seed)
         result, _ = solve_task(task, self.optimizer, self.space, self.budget_s, self.seed,
                                failure_cost=self.failure_cost, params=params, solver=solver)
         if result.stopped == "interrupted":  # run() keeps the best so far on Ctrl-C; a tuning must stop
