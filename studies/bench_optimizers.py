@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="runs at the same time (default 2)")
     ap.add_argument("--wall-limit", type=float, default=None, help="hard wall-clock limit per run [s] "
                     "(default 3 x budget + 120)")
+    ap.add_argument("--goal-order", choices=["task", "file"], default="task",
+                    help="the solver's goal order (default task; on 3-goal tasks both give the same runs' "
+                         "costs, a 3-goal cycle has one order)")
     ap.add_argument("--out", type=Path, default=Path("out/bench_optimizers"), help="results folder (resumable)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
@@ -146,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.budget > 0:
         ap.error(f"--budget must be positive, but got {args.budget}")
     tasks = resolve_tasks(args.tasks)
-    specs = [RunSpec(t, o, sp, args.seed, args.budget, default_failure_cost(task_set_of_file(t)))
+    specs = [RunSpec(t, o, sp, args.seed, args.budget, default_failure_cost(task_set_of_file(t)),
+                     goal_order=args.goal_order)
              for o in optimizers for sp in args.spaces for t in tasks]
     print(f"{len(specs)} runs: {len(optimizers)} optimizers x {len(args.spaces)} spaces x {len(tasks)} tasks, "
           f"{args.budget:g} s CPU each, seed {args.seed}, {args.workers} workers; results in {args.out}", flush=True)
