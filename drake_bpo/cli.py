@@ -1,13 +1,18 @@
 """The ``drake-bpo`` command line: parsing and printing only; the work lives in the library modules.
 
 Every command turns drake_bpo's own errors into one line on stderr and exit status 1; usage errors exit
-with status 2 (argparse). Drake's exceptions never reach the user as a traceback.
+with status 2 (argparse). Drake's exceptions never reach the user as a traceback. Machine-readable output
+(``--json``) goes to stdout alone; messages go to stderr. SIGTERM (a batch scheduler, ``docker stop``)
+is handled like Ctrl-C: ``solve`` keeps its best so far, ``bench`` stops its workers and keeps every
+finished run. A closed stdout (``| head``) ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -47,8 +52,13 @@ def cmd_robot(args: argparse.Namespace) -> int:
     robot = Robot(spec)
     print(robot.summary())
     if args.urdf:
-        export_urdf(spec, args.urdf)
-        print(f"wrote {args.urdf}")
+        try:
+            Path(args.urdf).parent.mkdir(parents=True, exist_ok=True)  # like view --html
+            export_urdf(spec, args.urdf)
+        except OSError as e:
+            print(f"drake-bpo robot: error: --urdf {args.urdf}: {e.strerror or e}", file=sys.stderr)
+            return 1
+        print(f"wrote {args.urdf}", file=sys.stderr)
     return 0
 
 
@@ -70,6 +80,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
 
+    from drake_bpo.optimizers.run import usage_problem
+
+    problem = usage_problem(failure_cost=args.failure_cost)
+    if args.out is not None and Path(args.out).exists() and not args.overwrite:
+        problem = problem or f"--out {args.out}: exists; choose another file or add --overwrite"
+    if problem:
+        print(f"drake-bpo evaluate: error: {problem}", file=sys.stderr)
+        return 2
     task = load_task(args.task)
     solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost, goal_order=args.goal_order))
     if args.base_of is not None:
@@ -86,8 +104,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.out and result.success:
         from drake_bpo.solution import write_solution
 
-        write_solution(result.to_solution(solver), args.out)
-        print(f"wrote {args.out}")
+        try:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            write_solution(result.to_solution(solver), args.out)
+        except OSError as e:
+            print(f"drake-bpo evaluate: error: --out {args.out}: {e.strerror or e}", file=sys.stderr)
+            return 1
+        print(f"wrote {args.out}", file=sys.stderr)
     elif args.out:
         print(f"no solution written: {result.reason}", file=sys.stderr)
     return 0 if result.success else 1
@@ -169,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the base pose of a CoBRA solution file (reproduces its cost)")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.add_argument("--out", type=Path, default=None, help="write the solution (CoBRA format) on success")
+    s.add_argument("--overwrite", action="store_true", help="let --out replace an existing file")
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_evaluate)
@@ -186,7 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1, help="seed (default 1)")
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
     s.add_argument("--params", type=Path, default=None, help="YAML file of optimizer hyperparameters")
-    s.add_argument("--out", type=Path, default=Path("out/solve"), help="output folder (default out/solve)")
+    s.add_argument("--out", type=Path, default=None,
+                   help="output folder (default out/solve/<task>-<optimizer>-<space>-s<seed>, with a -2, -3, ... "
+                        "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
+    s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_solve)
@@ -246,9 +273,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate_as_interrupt(signum, frame) -> None:
+    """SIGTERM handler: stop the way Ctrl-C does (KeyboardInterrupt), so that finished work is kept."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         return int(args.func(args) or 0)
     except DrakeBpoError as e:
@@ -257,6 +290,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"drake-bpo {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (| head): nothing more to say, and say it nowhere
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -56,15 +56,37 @@ class Source:
 # --------------------------------------------------------------------------------------------- reading
 
 
+#: the largest position coordinate [m] a pose may have (a work cell, not a planet; keeps overflow out)
+MAX_COORDINATE = 1.0e4
+
+
 def _reject_constant(name: str) -> float:
     # Placeholder value; find_nonfinite reports the path afterwards. Python's json accepts NaN/Infinity.
     return float(name.replace("Infinity", "inf"))
 
 
+class _DuplicateKey(ValueError):
+    def __init__(self, key: str):
+        super().__init__(key)
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
 def parse_json_text(text: str, src: Source) -> Any:
-    """Parse JSON text; malformed JSON and non-finite numbers (NaN, Infinity, 1e999) are errors."""
+    """Parse JSON text; malformed JSON, an object that lists a key twice (Python's json would keep the
+    last silently) and non-finite numbers (NaN, Infinity, 1e999) are errors."""
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as exc:
+        src.fail(exc.key, "the key appears twice in one JSON object (which one is meant is ambiguous)")
     except json.JSONDecodeError as exc:
         src.fail("", f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}")
     except RecursionError:
@@ -252,6 +274,10 @@ def pose_from_json(value: Any, file: str | Path, field: str,
     """
     src = Source(str(file), error)
     m = expect_matrix(value, field, src, rows=4, cols=4)
+    far = float(np.max(np.abs(m[:3, 3])))
+    if far > MAX_COORDINATE:
+        src.fail(field, f"a position coordinate of {far:g} m is beyond {MAX_COORDINATE:g} m: not a work cell "
+                        f"(units are m)")
     if np.max(np.abs(m[3] - np.array([0.0, 0.0, 0.0, 1.0]))) > LAST_ROW_TOL:
         src.fail(field, f"not a rigid transform: last row must be [0, 0, 0, 1], got {m[3].tolist()}")
     R = m[:3, :3]

@@ -144,8 +144,8 @@ def _check_trajectory(t: np.ndarray, arrays: dict[str, np.ndarray], goal2time: d
     steps = np.diff(t)
     if (steps <= 0).any():
         k = int(np.flatnonzero(steps <= 0)[0]) + 1
-        src.fail(join("trajectory.t", k), f"times must be strictly increasing: t[{k - 1}] = {t[k - 1]!r}, "
-                                          f"t[{k}] = {t[k]!r}")
+        src.fail(join("trajectory.t", k), f"times must be strictly increasing: t[{k - 1}] = {float(t[k - 1])!r}, "
+                                          f"t[{k}] = {float(t[k])!r}")
     n_dof = None
     for name, a in arrays.items():
         path = f"trajectory.{name}"
@@ -168,7 +168,7 @@ def _check_trajectory(t: np.ndarray, arrays: dict[str, np.ndarray], goal2time: d
         if not math.isfinite(time):
             src.fail(path, "number is not finite")
         if not (t[0] - _TIME_SLACK <= time <= t[-1] + _TIME_SLACK):
-            src.fail(path, f"time {time!r} s lies outside the trajectory [{t[0]!r}, {t[-1]!r}] s")
+            src.fail(path, f"time {float(time)!r} s lies outside the trajectory [{float(t[0])!r}, {float(t[-1])!r}] s")
 
 
 def _check_connections(value: Any, path: str, width: int, src: Source) -> list:

@@ -607,7 +607,7 @@ class _Parser:
         if objects is not None:
             expect_list(objects, "objects", src)
 
-        goals = self.goals(expect_list(get(root, "goals", "", src), "goals", src))
+        goals = self.goals(expect_list(get(root, "goals", "", src), "goals", src, min_length=1))
         obstacles = self.obstacles(expect_list(get(root, "obstacles", "", src, default=[]), "obstacles", src))
         cons = self.constraints(expect_list(get(root, "constraints", "", src, default=[]), "constraints", src),
                                 goals)

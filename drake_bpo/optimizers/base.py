@@ -28,6 +28,47 @@ from drake_bpo.space import Space
 TRACE_COLUMNS = ("eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost")
 
 
+def better(success: bool, cost: float, best_success: bool | None, best_cost: float) -> bool:
+    """The one rule for "best so far", everywhere (run loop, ``solve``, the benchmark runner): any success
+    beats every failure, and between two successes (or two failures) the lower cost wins; ties keep the
+    earlier one. ``best_success`` None means there is no best yet."""
+    if best_success is None:
+        return True
+    if bool(success) != bool(best_success):
+        return bool(success)
+    return cost < best_cost
+
+
+def best_row(rows: list[dict]) -> dict | None:
+    """The best of trace rows (``success``, ``cost``) by :func:`better`, the earliest among equals."""
+    best = None
+    for r in rows:
+        if best is None or better(r["success"], r["cost"], best["success"], best["cost"]):
+            best = r
+    return best
+
+
+def check_failure_cost(value: float) -> float:
+    """The failure cost [s] as a float; one that is not finite or not positive is refused (ValueError)."""
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"the failure cost must be a positive, finite number of seconds, but got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, minimum: int) -> int:
+    """A whole-number hyperparameter: ``value`` as an int, refused (ValueError) when it is not a whole
+    number (2.7, '3', True) or below ``minimum``."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if isinstance(value, (float, np.floating)) and float(value).is_integer():
+        ok = True
+    if not ok:
+        raise ValueError(f"{name} must be a whole number, but got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, but got {value!r}")
+    return int(value)
+
+
 class Optimizer:
     """Base class of the base-pose optimizers (see the module doc for the contract)."""
 
@@ -187,7 +228,8 @@ def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict
                 break
             result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
             optimizer.tell(params, result.cost)
-            if res.best is None or result.cost < res.best.cost or (result.success and not res.best.success):
+            if better(result.success, result.cost, None if res.best is None else res.best.success,
+                      math.inf if res.best is None else res.best.cost):
                 res.best, res.best_params = result, params.copy()
             row = {"eval": len(res.trace), "cpu_time": budget.used(), "wall_time": time.perf_counter() - wall0,
                    "cost": float(result.cost), "success": bool(result.success), "stage": result.stage,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -13,19 +14,46 @@ from typing import Any
 from drake_bpo.errors import InputError
 
 
+def yaml_loader():
+    """PyYAML's safe loader with YAML 1.2's floats: ``1e9`` and ``1E-3`` are numbers, not strings (YAML
+    1.1, which PyYAML follows, wants a dot: ``1.0e9``)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+        list("-+0123456789."))
+    return Loader
+
+
+def read_yaml(path: Path) -> Any:
+    """The YAML file at ``path`` (YAML 1.2 floats, see :func:`yaml_loader`); InputError naming the file
+    when it cannot be read or parsed."""
+    import yaml
+
+    try:
+        return yaml.load(Path(path).read_text(), Loader=yaml_loader())  # noqa: S506 - a SafeLoader subclass
+    except OSError as e:
+        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        raise InputError(path, "", f"malformed YAML: {e}") from None
+
+
 def load_params(path: Path | None, optimizer: str) -> dict[str, Any]:
     """Hyperparameters from a YAML file: either a flat mapping, or one keyed by optimizer name (as
     ``drake-bpo tune`` writes it: ``{optimizer: ga, params: {...}}`` also works)."""
     if path is None:
         return {}
-    import yaml
-
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except OSError as e:
-        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        raise InputError(path, "", f"malformed YAML: {e}") from None
+    data = read_yaml(path)
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -129,6 +157,62 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
     return result, solver
 
 
+def usage_problem(*, budget: float | None = None, failure_cost: float | None = None, seed: int | None = None,
+                  wall_limit: float | None = None) -> str:
+    """'' when the command-line numbers are usable, else what is wrong with the first bad one: a budget
+    [s] positive and finite, a failure cost [s] positive and finite, a seed a non-negative integer, a
+    wall-clock limit [s] finite and longer than the budget."""
+    if budget is not None and not (math.isfinite(budget) and budget > 0):
+        return f"--budget must be a positive, finite number of CPU seconds, but got {budget:g}"
+    if failure_cost is not None and not (math.isfinite(failure_cost) and failure_cost > 0):
+        return f"--failure-cost must be a positive, finite number of seconds, but got {failure_cost:g}"
+    if seed is not None and seed < 0:
+        return f"--seed must be a non-negative integer, but got {seed}"
+    if wall_limit is not None:
+        if not (math.isfinite(wall_limit) and wall_limit > 0):
+            return f"--wall-limit must be a positive, finite number of seconds, but got {wall_limit:g}"
+        if budget is not None and wall_limit <= budget:
+            return (f"--wall-limit {wall_limit:g} s is not longer than the CPU budget {budget:g} s: every run "
+                    f"would be killed before its budget is spent")
+    return ""
+
+
+#: the files ``solve`` writes into its output folder
+SOLVE_FILES = ("solution.json", "trace.csv", "run.json")
+
+
+def default_solve_folder(task: Path, optimizer: str, space: str, seed: int) -> Path:
+    """``out/solve/<task file stem>-<optimizer>-<space>-s<seed>``: one folder per task and run setting."""
+    return Path("out") / "solve" / f"{Path(task).stem}-{optimizer}-{space}-s{seed}"
+
+
+def output_folder(given: Path | None, default: Path, *, overwrite: bool = False) -> Path | str:
+    """The folder ``solve`` writes into, created; or the reason it cannot be used (a str).
+
+    An explicit folder (``given``) that holds the results of an earlier run is refused unless
+    ``overwrite``; the default folder gets a free ``-2``, ``-3``, … suffix instead, so no run destroys
+    the results of another."""
+    def taken(p: Path) -> bool:
+        return p.is_dir() and any((p / f).exists() for f in SOLVE_FILES)
+
+    if given is None:
+        out, k = default, 2
+        while taken(out) and not overwrite:
+            out, k = default.with_name(f"{default.name}-{k}"), k + 1
+    else:
+        out = Path(given)
+        if out.exists() and not out.is_dir():
+            return f"--out {out}: is a file, not a folder"
+        if taken(out) and not overwrite:
+            held = ", ".join(f for f in SOLVE_FILES if (out / f).exists())
+            return f"--out {out}: holds the results of an earlier run ({held}); choose another folder or add --overwrite"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        return f"--out {out}: cannot create the folder: {e.strerror or e}"
+    return out
+
+
 def solve_cli(args) -> int:
     """``drake-bpo solve``: see ``drake-bpo solve --help``."""
     from drake_bpo.optimizers.base import optimizer_names
@@ -137,11 +221,13 @@ def solve_cli(args) -> int:
     from drake_bpo.validate import validate
 
     names = optimizer_names()
+    prog = "drake-bpo solve"
     if args.optimizer not in names:
-        print(f"drake-bpo solve: error: unknown optimizer {args.optimizer!r}; choose one of {names}", file=sys.stderr)
+        print(f"{prog}: error: unknown optimizer {args.optimizer!r}; choose one of {names}", file=sys.stderr)
         return 2
-    if not args.budget > 0:
-        print(f"drake-bpo solve: error: --budget must be positive, got {args.budget}", file=sys.stderr)
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    if problem:
+        print(f"{prog}: error: {problem}", file=sys.stderr)
         return 2
     if args.task is None:
         from drake_bpo.generate import example_task_path
@@ -150,8 +236,11 @@ def solve_cli(args) -> int:
     task = load_task(args.task)
     task.require_supported()
     params = load_params(args.params, args.optimizer)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args.out, default_solve_folder(args.task, args.optimizer, args.space, args.seed),
+                        overwrite=args.overwrite)
+    if isinstance(out, str):
+        print(f"{prog}: error: {out}", file=sys.stderr)
+        return 2
     progress = (not args.no_progress) and sys.stderr.isatty()
     print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
           f"budget {args.budget:g} s CPU, seed {args.seed}")
@@ -164,18 +253,17 @@ def solve_cli(args) -> int:
                                "params": params, "evaluations": len(result.trace), "stopped": result.stopped,
                                "cpu_s": result.cpu_time, "success": result.success}
     if result.stopped == "interrupted":
-        print("interrupted: keeping the best so far")
+        print("interrupted: keeping the best so far", file=sys.stderr)
     if not result.success:
         (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
-        stale = out / "solution.json"
-        if stale.exists():
-            stale.unlink()
         print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
               f"trace in {out / 'trace.csv'}", file=sys.stderr)
         return 1
+    from drake_bpo.optimizers.base import best_row as _best_row
+
     best = result.best
     first = next(r for r in result.trace if r["success"])
-    best_row = min(result.trace, key=lambda r: r["cost"])
+    best_row = _best_row(result.trace)
     solution = best.to_solution(solver)
     solution = replace(solution, computation_time=result.cpu_time,
                        notes=f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU")

@@ -23,13 +23,14 @@ as it scores any base pose: its cost does not depend on who proposed it (``drake
 from __future__ import annotations
 
 import math
+from numbers import Real
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RigidTransform
 
 from drake_bpo.ik import angular_distance, dls_step
-from drake_bpo.optimizers.base import Optimizer, register
+from drake_bpo.optimizers.base import Optimizer, check_int, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
 DISTINCT = 0.3  # two screen postures are distinct when a joint differs by more than this [rad] modulo 2π
@@ -116,6 +117,10 @@ class AdamSGD(Optimizer):
     def __init__(self, space, seed=0, solver=None, **params):
         super().__init__(space, seed, solver, **params)
         p = self.params
+        for key in ("lr", "eps", "damping", "max_ik_step", "beta1", "beta2"):
+            v = p[key]
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, Real) or not math.isfinite(v):
+                raise ValueError(f"sgd: {key} must be a finite number, but got {v!r}")
         for key in ("lr", "eps", "damping", "max_ik_step"):
             if not p[key] > 0:
                 raise ValueError(f"sgd: {key} must be positive, but got {p[key]!r}")
@@ -123,10 +128,8 @@ class AdamSGD(Optimizer):
             if not 0 <= p[key] < 1:
                 raise ValueError(f"sgd: {key} must lie in [0, 1), but got {p[key]!r}")
         for key in ("local_ik_iter", "local_opt_steps", "start_tries", "descents_per_ask"):
-            if int(p[key]) < 1:
-                raise ValueError(f"sgd: {key} must be at least 1, but got {p[key]!r}")
-        if int(p["extra_postures"]) < 0:
-            raise ValueError(f"sgd: extra_postures must be at least 0, but got {p['extra_postures']!r}")
+            p[key] = check_int(f"sgd: {key}", p[key], 1)
+        p["extra_postures"] = check_int("sgd: extra_postures", p["extra_postures"], 0)
         if not isinstance(p["screen_collisions"], (bool, np.bool_)):
             raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
         self.scene = solver.scene if solver is not None else None

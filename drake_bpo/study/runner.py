@@ -55,7 +55,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable
 
-from drake_bpo.errors import InputError
+from drake_bpo.errors import DrakeBpoError, InputError
 
 #: environment variable: comma-separated modules every run imports first (optimizer plugins)
 PLUGINS_ENV = "DRAKE_BPO_PLUGINS"
@@ -266,9 +266,11 @@ def parse_seeds(text: str) -> list[int]:
     seeds: list[int] = []
     for part in str(text).split(","):
         part = part.strip()
-        m = re.fullmatch(r"(-?\d+)(?:\s*-\s*(-?\d+))?", part)
+        if part.startswith("-") and re.fullmatch(r"-\d+", part):
+            raise InputError("--seeds", "", f"seeds are non-negative integers, but got {part!r} in {text!r}")
+        m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
         if not m:
-            raise InputError("--seeds", "", f"expected seeds such as 1-5 or 1,3,7, but got {text!r}")
+            raise InputError("--seeds", "", f"expected non-negative seeds such as 1-5 or 1,3,7, but got {text!r}")
         a, b = int(m.group(1)), int(m.group(2)) if m.group(2) is not None else int(m.group(1))
         if b < a:
             raise InputError("--seeds", "", f"empty seed range {part!r} in {text!r}")
@@ -422,14 +424,15 @@ def _perform(spec: RunSpec, run_dir: Path, rec: dict) -> None:
 
 def _trace_summary(rows: list[dict], failure_cost: float) -> dict[str, Any]:
     """n_evals, first success, best evaluation from trace rows (as dicts, from a run or a trace.csv)."""
+    from drake_bpo.optimizers.base import best_row
+
     out: dict[str, Any] = {"n_evals": len(rows)}
     succ = [r for r in rows if r["success"]]
+    best = best_row(rows)  # the one rule: any success beats every failure
     if succ:
-        best = min(succ, key=lambda r: r["cost"])
         out.update({"success": True, "best_cost": float(best["cost"]),
                     "first_success_cpu_s": float(succ[0]["cpu_time"])})
     else:
-        best = min(rows, key=lambda r: r["cost"]) if rows else None
         out.update({"success": False, "best_cost": failure_cost})
     if best is not None:
         out.update({"best_eval": int(best["eval"]), "best_cpu_s": float(best["cpu_time"])})
@@ -483,9 +486,29 @@ def _redirect_output(run_dir: Path) -> None:
     os.close(fd)
 
 
-def _child_main(spec: RunSpec, out_dir: str) -> None:
-    """Entry point of a local run process (spawned): SIGINT is left to the parent, output goes to log.txt."""
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask Linux to send this process SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``), so a run
+    never outlives a killed driver and keeps writing into its results folder; exit at once if the parent
+    is gone already. Elsewhere (no prctl) the driver's own cleanup is all there is."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _child_main(spec: RunSpec, out_dir: str, parent_pid: int | None = None) -> None:
+    """Entry point of a local run process (spawned): SIGINT is left to the parent, the process dies with
+    its parent, output goes to log.txt."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the driver's terminate() ends a run at once
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
     for k, v in THREAD_ENV.items():
         os.environ.setdefault(k, v)
     _redirect_output(_run_dir(Path(out_dir), spec.run_id))
@@ -610,6 +633,50 @@ def run_grid(specs: Iterable[RunSpec], out_dir: str | Path, *, workers: int | No
     if wall_limit is not None and not wall_limit > 0:
         raise ValueError(f"run_grid: wall_limit must be positive, but got {wall_limit=}")
 
+    with ResultsLock(out_dir):
+        return _run_grid_locked(unique, out_dir, workers, ray_address, wall_limit, progress, redo)
+
+
+class ResultsLock:
+    """One owner per results folder at a time: ``OUT/.lock``, held with ``flock`` while a grid runs and
+    holding the owner's pid, host and start time for the message a second process gets. The kernel
+    releases the lock when its owner dies however it dies (SIGKILL too), so a stale lock file is simply
+    taken over. (On a network filesystem this relies on its ``flock`` support.)"""
+
+    def __init__(self, out_dir: Path):
+        self.path = Path(out_dir) / ".lock"
+        self._fd: int | None = None
+
+    def __enter__(self) -> "ResultsLock":
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                owner = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+            except (ValueError, OSError):
+                owner = {}
+            os.close(fd)
+            who = (f"pid {owner.get('pid')} on {owner.get('host')} since {owner.get('started')}" if owner
+                   else "another process")
+            raise DrakeBpoError(f"{self.path.parent}: the results folder is in use by {who}; wait for that "
+                                f"study to end (or stop it), or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "started": _now_iso()}).encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            os.close(self._fd)  # releases the flock
+            self._fd = None
+
+
+def _run_grid_locked(unique: dict[str, RunSpec], out_dir: Path, workers, ray_address, wall_limit, progress,
+                     redo: set) -> Any:
     records: dict[str, dict] = {r["run_id"]: r for r in _load_records(out_dir)}
     todo: deque[RunSpec] = deque()
     for rid, s in unique.items():
@@ -658,7 +725,8 @@ def _run_local(todo: deque, out_dir: Path, workers: int, limit, finish) -> None:
         while todo or running:
             while todo and len(running) < workers:
                 spec = todo.popleft()
-                proc = ctx.Process(target=_child_main, args=(spec, str(out_dir)), name=f"drake_bpo run {spec.run_id}")
+                proc = ctx.Process(target=_child_main, args=(spec, str(out_dir), os.getpid()),
+                                   name=f"drake_bpo run {spec.run_id}")
                 with _ChildEnv():
                     proc.start()
                 now = time.monotonic()
@@ -860,16 +928,11 @@ def _params_for(path: Path | None, optimizer: str, names: list[str]) -> dict:
     """The hyperparameters of ``optimizer`` from ``--params``: a file keyed by optimizer name gives the
     optimizers it does not name their defaults ({}); a ``{optimizer: X, params: {...}}`` file (as
     ``drake-bpo tune`` writes it) applies to X only; a flat mapping applies to every optimizer."""
-    from drake_bpo.optimizers.run import load_params
+    from drake_bpo.optimizers.run import load_params, read_yaml
 
     if path is None:
         return {}
-    import yaml
-
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
-        return load_params(path, optimizer)  # raises the InputError that names the file
+    data = read_yaml(path)  # raises the InputError that names the file
     if isinstance(data, dict):
         if isinstance(data.get("params"), dict) and "optimizer" in data and data["optimizer"] != optimizer:
             return {}
@@ -903,11 +966,14 @@ def bench_cli(args) -> int:
     if unknown:
         print(f"{prog}: error: unknown optimizer(s) {unknown}; choose from {names}", file=sys.stderr)
         return 2
-    for flag, value in (("--budget", args.budget), ("--wall-limit", args.wall_limit),
-                        ("--failure-cost", args.failure_cost), ("--workers", args.workers)):
-        if value is not None and not value > 0:
-            print(f"{prog}: error: {flag} must be positive, but got {value}", file=sys.stderr)
-            return 2
+    from drake_bpo.optimizers.run import usage_problem
+
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, wall_limit=args.wall_limit)
+    if not problem and args.workers is not None and args.workers < 1:
+        problem = f"--workers must be at least 1, but got {args.workers}"
+    if problem:
+        print(f"{prog}: error: {problem}", file=sys.stderr)
+        return 2
     tasks = expand_tasks(args.tasks)
     seeds = parse_seeds(args.seeds)
     optimizers = list(dict.fromkeys(args.optimizers))

@@ -326,10 +326,14 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
     name = study_name or default_study_name(optimizer, space, budget_s)
     evaluate = evaluate or SolveEvaluator(optimizer, space, budget_s, failure_cost, seed)
 
-    study = optuna.create_study(storage=_storage(url), study_name=name, direction="minimize",
-                                load_if_exists=True,
-                                pruner=optuna.pruners.MedianPruner(n_startup_trials=pruner_startup_trials,
-                                                                   n_warmup_steps=pruner_warmup_steps))
+    try:
+        study = optuna.create_study(storage=_storage(url), study_name=name, direction="minimize",
+                                    load_if_exists=True,
+                                    pruner=optuna.pruners.MedianPruner(n_startup_trials=pruner_startup_trials,
+                                                                       n_warmup_steps=pruner_warmup_steps))
+    except Exception as e:  # noqa: BLE001 - SQLAlchemy/Optuna raise many kinds for a bad or unreachable URL
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise DrakeBpoError(f"--storage {url!r}: cannot open the Optuna storage: {first}") from None
     config = {"optimizer": optimizer, "space": space, "budget_s": float(budget_s),
               "failure_cost": float(failure_cost), "tasks_digest": tasks_digest(tasks), "n_tasks": len(tasks)}
     _check_config(study, config)
@@ -397,8 +401,11 @@ def tune_cli(args) -> int:
     if args.trials < 1:
         print(f"drake-bpo tune: error: --trials must be at least 1, got {args.trials}", file=sys.stderr)
         return 2
-    if not args.budget > 0:
-        print(f"drake-bpo tune: error: --budget must be positive, got {args.budget}", file=sys.stderr)
+    from drake_bpo.optimizers.run import usage_problem
+
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    if problem:
+        print(f"drake-bpo tune: error: {problem}", file=sys.stderr)
         return 2
     from drake_bpo.study.runner import expand_tasks
 
