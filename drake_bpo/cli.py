@@ -201,7 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cost of a failed pose [s] (default: 20 on simple tasks, 50 elsewhere, as in the study)")
     s.add_argument("--params", type=Path, default=None, help="YAML of hyperparameters (per optimizer name)")
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
-    s.add_argument("--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster at ADDRESS")
+    s.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run on an existing Ray cluster at ADDRESS (host:port of its head); a cluster with "
+                   "token authentication needs its token in RAY_AUTH_TOKEN, in the file RAY_AUTH_TOKEN_PATH "
+                   "names, or in ~/.ray/auth_token")
     s.add_argument("--wall-limit", type=float, default=None,
                    help="hard wall-clock limit per run [s] (default 3 x budget + 120)")
     s.add_argument("--redo", nargs="+", default=(), choices=["error", "crashed", "timeout"], metavar="STATUS",

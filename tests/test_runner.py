@@ -254,30 +254,138 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def ray_head():
-    """A local Ray head started for these tests, all on the loopback address, with the test plugins on
-    its workers' path; stopped by killing its own process group (``ray stop`` would stop every Ray
-    instance on the machine)."""
+#: the Ray settings of the test cluster, its driver (this process) and its workers; Ray turns 127.0.0.1
+#: into the machine's network address unless clusters are "disabled", a switch the driver reads when it
+#: imports ray
+RAY_LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+
+#: a head that has not printed this within RAY_START_TIMEOUT seconds did not start
+RAY_STARTED = "Ray runtime started"
+RAY_START_TIMEOUT = 120.0
+
+
+def _ray_cli() -> Path:
+    """The ``ray`` command of the installed Ray, next to the interpreter. Skips the test when Ray is not
+    installed (``pip install -e '.[test]'`` installs it); fails when Ray is installed without its
+    command, which a pip install of Ray always has."""
     import importlib.util
 
     if importlib.util.find_spec("ray") is None:
-        pytest.skip("ray is not installed")
-    ray_exe = Path(PY).with_name("ray")
-    if not ray_exe.exists():
-        pytest.skip("the ray command is not installed next to the interpreter")
+        pytest.skip("Ray is not installed (pip install -e '.[ray]'): the Ray tests need it")
+    exe = Path(PY).with_name("ray")
+    if not exe.exists():
+        pytest.fail(f"Ray is installed for {PY} but its command {exe} is missing: reinstall Ray")
+    return exe
+
+
+def _ray_version() -> str:
+    from importlib.metadata import version
+
+    return version("ray")
+
+
+def _generate_ray_token(ray_exe: Path, home: Path) -> Path:
+    """A fresh authentication token for the test cluster, made the way Ray documents it
+    (``ray get-auth-token --generate``, which writes ``$HOME/.ray/auth_token``) with ``HOME`` set to
+    ``home``: the token never touches the user's own ``~/.ray``. ``RAY_AUTH_MODE=token``, without which
+    Ray 2.52 refuses to make a token (2.61 makes one anyway). Returns the token file.
+
+    Fails the test (with Ray's output) when Ray cannot make one."""
+    env = {k: v for k, v in os.environ.items() if k not in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")}
+    done = subprocess.run([str(ray_exe), "get-auth-token", "--generate"], capture_output=True, text=True,
+                          env={**env, "HOME": str(home), "RAY_AUTH_MODE": "token"}, timeout=120)
+    token = home / ".ray" / "auth_token"
+    if done.returncode != 0 or not token.is_file() or not token.read_text().strip():
+        pytest.fail(f"`ray get-auth-token --generate` (Ray {_ray_version()}) made no token in {token}: "
+                    f"exit {done.returncode}\n{done.stderr[-2000:]}")
+    return token
+
+
+def _ray_cluster_env(token: Path) -> dict[str, str | None]:
+    """The environment of the test cluster's head, workers and driver [name -> value; None unsets]: the
+    loopback switches, token authentication on (``RAY_AUTH_MODE=token``, whatever the user's shell says),
+    the token read from the file ``token`` (``RAY_AUTH_TOKEN_PATH``), and no ``RAY_AUTH_TOKEN``, which
+    Ray would read first."""
+    return {**RAY_LOOPBACK_ENV, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token), "RAY_AUTH_TOKEN": None}
+
+
+def _apply_env(changes: dict[str, str | None]) -> dict[str, str | None]:
+    """Set (or, for None, unset) these variables in os.environ; returns their previous values."""
+    saved = {k: os.environ.get(k) for k in changes}
+    for k, v in changes.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    return saved
+
+
+def _reread_ray_settings() -> None:
+    """Make an already imported ray (imported by another test) see the environment just set: the
+    loopback switch it read at import, and the token it may have cached."""
+    if "ray" not in sys.modules:
+        return
+    from ray._private import ray_constants
+
+    switch = os.environ.get(ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR)  # read as ray_constants does
+    ray_constants.ENABLE_RAY_CLUSTER = (switch.lower() in ("true", "1") if switch is not None
+                                        else not ray_constants.IS_WINDOWS_OR_OSX)
+    try:
+        from ray._raylet import AuthenticationTokenLoader
+    except ImportError:  # a Ray without token authentication
+        return
+    AuthenticationTokenLoader.instance().reset_cache()
+
+
+def _wait_for_head(proc: subprocess.Popen, log: Path) -> None:
+    """Wait until the head started by ``proc`` says it runs; fail the test with the head's output when
+    it exits first or has not started within RAY_START_TIMEOUT seconds."""
+    t0 = time.monotonic()
+    while RAY_STARTED not in log.read_text():
+        if proc.poll() is not None or time.monotonic() - t0 > RAY_START_TIMEOUT:
+            why = (f"exited with status {proc.returncode}" if proc.poll() is not None
+                   else f"did not start within {RAY_START_TIMEOUT:g} s")
+            pytest.fail(f"the local Ray {_ray_version()} head {why}; its output:\n"
+                        + log.read_text()[-3000:], pytrace=False)
+        time.sleep(0.2)
+
+
+def _stop_head(proc: subprocess.Popen) -> None:
+    """Stop the head by killing its own process group (``ray stop`` would stop every Ray instance on the
+    machine): SIGTERM makes Ray drain for up to 30 s, so give it a moment, then SIGKILL the group."""
+    for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 10.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(grace)
+        except subprocess.TimeoutExpired:
+            pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)  # the group's other processes, if the head went first
+    except ProcessLookupError:
+        pass
+
+
+@pytest.fixture(scope="module")
+def ray_token(tmp_path_factory) -> Path:
+    """The test cluster's token file (in a temporary HOME, see :func:`_generate_ray_token`)."""
+    return _generate_ray_token(_ray_cli(), tmp_path_factory.mktemp("ray_home"))
+
+
+@pytest.fixture(scope="module")
+def ray_head(ray_token):
+    """A local Ray head started for these tests with the installed Ray: on the loopback address and a
+    free port, with token authentication and its own token (:func:`ray_token`), the test plugins on its
+    workers' path; this process, the driver, gets the same environment while the head runs. Stopped at
+    the end of the module. Yields the address ``127.0.0.1:PORT``."""
+    ray_exe = _ray_cli()
     port = _free_port()
     temp = Path(tempfile.mkdtemp(prefix="rt_ray_", dir="/tmp"))
     (temp / "rt_test_plugins.py").write_text(PLUGIN_SOURCE)
-    # Ray turns 127.0.0.1 into the machine's network address unless clusters are "disabled"; the driver
-    # (this process) reads the switch when it imports ray, so it is set before anything imports ray
-    loopback = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
-    saved = {k: os.environ.get(k) for k in loopback}
-    os.environ.update(loopback)
-    if "ray" in sys.modules:  # imported already (by another test): flip the switch it read
-        from ray._private import ray_constants
-
-        ray_constants.ENABLE_RAY_CLUSTER = False
+    saved = _apply_env(_ray_cluster_env(ray_token))
+    _reread_ray_settings()
     path = os.pathsep.join(filter(None, [str(temp), os.environ.get("PYTHONPATH")]))
     log = open(temp / "start.log", "w")
     proc = subprocess.Popen([str(ray_exe), "start", "--head", "--block", "--num-cpus", "2", "--port", str(port),
@@ -285,34 +393,14 @@ def ray_head():
                              f"--temp-dir={temp}"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                             env={**os.environ, "PYTHONPATH": path})
     try:
-        t0 = time.monotonic()
-        while "Ray runtime started" not in (temp / "start.log").read_text():
-            if proc.poll() is not None or time.monotonic() - t0 > 120:
-                pytest.skip("a local Ray instance could not start here: "
-                            + (temp / "start.log").read_text()[-500:])
-            time.sleep(0.2)
+        _wait_for_head(proc, temp / "start.log")
         yield f"127.0.0.1:{port}"
-    finally:  # SIGTERM makes Ray drain for up to 30 s: give it a moment, then kill the whole group
-        for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 10.0)):
-            try:
-                os.killpg(proc.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                proc.wait(grace)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # the group's other processes, if the head went first
-        except ProcessLookupError:
-            pass
+    finally:
+        _stop_head(proc)
         log.close()
         shutil.rmtree(temp, ignore_errors=True)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _apply_env(saved)
+        _reread_ray_settings()
 
 
 def test_ray_grid_gives_the_same_records(tmp_path, tiny_grid, ray_head):
@@ -341,3 +429,36 @@ def test_ray_crashed_timeout_and_error_runs(tmp_path, ray_head, monkeypatch):
     assert list(runs["status"]) == ["crashed", "timeout", "error"], runs[["run_id", "status", "error"]].to_string()
     assert "WorkerCrashedError" in runs["error"][0] and "missing.json" in runs["error"][2]
     assert len(load_runs(tmp_path / "out")) == 3
+
+
+def _bench_on_ray(address: str, out: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+    """``drake-bpo bench`` of one dummy run on the Ray cluster at ``address``, in a fresh process with
+    the environment ``env``."""
+    return subprocess.run([PY, "-m", "drake_bpo.cli", "bench", "--tasks", str(TASKS[0]), "--optimizers", "dummy",
+                           "--spaces", "xyz", "--seeds", "1", "--budget", str(BUDGET), "--out", str(out),
+                           "--ray", address, "--no-progress"], env=env, capture_output=True, text=True, timeout=600)
+
+
+def test_bench_cli_on_a_ray_cluster_with_token_authentication(tmp_path, ray_head, ray_token):
+    # a user who has the cluster's token: here in RAY_AUTH_TOKEN, with an empty home (no ~/.ray/auth_token)
+    (tmp_path / "home").mkdir()
+    bare = {k: v for k, v in os.environ.items() if k not in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")}
+    bare["HOME"] = str(tmp_path / "home")
+    done = _bench_on_ray(ray_head, tmp_path / "out", {**bare, "RAY_AUTH_TOKEN": ray_token.read_text().strip()})
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "status: ok 1" in done.stdout
+    # a user without it: one line that says where the token goes, no traceback, exit status 1
+    done = _bench_on_ray(ray_head, tmp_path / "out2", bare)
+    assert done.returncode == 1, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    errors = [line for line in done.stderr.splitlines() if line.startswith("drake-bpo bench: error:")]
+    assert len(errors) == 1, done.stderr
+    assert f"cannot connect to the Ray cluster at '{ray_head}'" in errors[0]
+    for where in ("ray get-auth-token", "~/.ray/auth_token", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_TOKEN"):
+        assert where in errors[0], errors[0]
+    # a user with the wrong token: the same advice
+    wrong = _bench_on_ray(ray_head, tmp_path / "out3", {**bare, "RAY_AUTH_TOKEN": "0" * 64})
+    assert wrong.returncode == 1 and "Traceback" not in wrong.stderr, wrong.stderr[-2000:]
+    assert f"drake-bpo bench: error: cannot connect to the Ray cluster at '{ray_head}'" in wrong.stderr
+    assert "RAY_AUTH_TOKEN_PATH" in wrong.stderr
+    assert not (tmp_path / "home" / ".ray").exists()  # nothing made a token in the user's home

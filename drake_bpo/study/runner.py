@@ -589,7 +589,9 @@ def run_grid(specs: Iterable[RunSpec], out_dir: str | Path, *, workers: int | No
             of local processes; one remote task per run, each in a fresh worker process
             (``max_calls=1``, ``max_retries=0``). Workers write their run folders into ``out_dir``
             themselves, so ``out_dir`` must be on a filesystem shared by the driver and every node; the
-            driver writes the records it receives (and crashed/timeout records) and the index.
+            driver writes the records it receives (and crashed/timeout records) and the index. A
+            cluster with token authentication (Ray >= 2.52) needs its token here, where Ray looks for
+            it: ``RAY_AUTH_TOKEN``, else the file ``RAY_AUTH_TOKEN_PATH`` names, else ``~/.ray/auth_token``.
         wall_limit: hard wall-clock limit per run [s] (default :func:`default_wall_limit` of its budget);
             a run past it is killed and recorded as ``timeout``. On Ray it counts from submission; the
             driver keeps at most ``workers`` runs in flight so that a run starts when it is submitted.
@@ -705,6 +707,9 @@ def _collect_local(r: _Running, out_dir: Path, now: float) -> dict:
 
 
 def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limit, finish) -> None:
+    """:func:`run_grid` on the Ray cluster at ``address``: one remote task per spec of ``todo``, at most
+    ``workers`` (default: the cluster's CPUs) in flight, each cancelled ``limit(spec)`` seconds after
+    its submission; ``finish`` gets every record."""
     try:
         import ray
         from ray import exceptions as rex
@@ -716,12 +721,7 @@ def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limi
         env[PLUGINS_ENV] = os.environ[PLUGINS_ENV]
     owner = not ray.is_initialized()
     if owner:
-        try:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
-        except Exception as e:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError, ValueError...
-            from drake_bpo.errors import DrakeBpoError
-
-            raise DrakeBpoError(f"cannot connect to the Ray cluster at {address!r}: {e}") from None
+        _connect_ray(ray, rex, address)
     try:
         remote = ray.remote(max_retries=0, max_calls=1, num_cpus=1, runtime_env={"env_vars": env})(_ray_main)
         capacity = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -748,6 +748,40 @@ def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limi
     finally:
         if owner:
             ray.shutdown()
+
+
+#: what to do when a Ray cluster refuses this driver's authentication token (or the lack of one)
+RAY_TOKEN_HELP = ("put the cluster's token (`ray get-auth-token` on its head node) in ~/.ray/auth_token, or in a "
+                  "file that RAY_AUTH_TOKEN_PATH names, or in RAY_AUTH_TOKEN itself; for a cluster started with "
+                  "RAY_AUTH_MODE=disabled, set RAY_AUTH_MODE=disabled here too")
+
+
+def _connect_ray(ray, rex, address: str) -> None:
+    """``ray.init`` to the existing cluster at ``address`` (``host:port`` of its head's GCS).
+
+    Raises:
+        DrakeBpoError: the connection failed, in one line; when the cluster uses token authentication
+            and this driver has no token or the wrong one, the line says where the token goes
+            (:data:`RAY_TOKEN_HELP`).
+    """
+    from drake_bpo.errors import DrakeBpoError
+
+    auth_error = getattr(rex, "AuthenticationError", None)  # Ray >= 2.52: clusters with token authentication
+    try:
+        ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except Exception as e:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError, ValueError...
+        if auth_error is not None and isinstance(e, auth_error):
+            raise DrakeBpoError(f"cannot connect to the Ray cluster at {address!r}: {_ray_auth_reason(e)}; "
+                                f"{RAY_TOKEN_HELP}") from None
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise DrakeBpoError(f"cannot connect to the Ray cluster at {address!r}: {first}") from None
+
+
+def _ray_auth_reason(err: Exception) -> str:
+    """Ray's own reason for an ``AuthenticationError``, without the advice Ray appends to it (which names
+    only the token file and the documentation) and without a final full stop."""
+    text = " ".join(str(getattr(err, "message", None) or err).split())
+    return text.split(" To connect to a cluster with token authentication")[0].rstrip(".") or type(err).__name__
 
 
 def _collect_ray(ray, rex, ref, r: _Running, out_dir: Path, now: float) -> dict:
