@@ -36,6 +36,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver
+from pydrake.systems.framework import Context
 
 from drake_bpo.scene import Scene
 from drake_bpo.task import Goal
@@ -142,12 +143,14 @@ class GoalIKResult:
 class _Program:
     """One InverseKinematics program and the binding that pins the base coordinates."""
 
-    def __init__(self, scene: Scene, goal: Goal, options: IKOptions, clearance: bool):
+    def __init__(self, scene: Scene, goal: Goal, options: IKOptions, clearance: bool, context: Context):
         """The pose program aims within ``options.pose_tolerance`` of the goal's tolerance, the clearance
-        program within ``options.clearance_tolerance`` (and keeps ``options.margin``)."""
+        program within ``options.clearance_tolerance`` (and keeps ``options.margin``). ``context``: the
+        diagram context the program evaluates its constraints in (set from the decision variables at
+        every evaluation, so programs that never solve at the same time can share one)."""
         self.scene = scene
         plant = scene.plant
-        self.context = scene.diagram.CreateDefaultContext()
+        self.context = context
         self.ik = InverseKinematics(plant, scene.plant_context(self.context), with_joint_limits=True)
         q = self.ik.q()
         tol = goal.tolerance
@@ -164,9 +167,9 @@ class _Program:
         if angle is not None:
             self.ik.AddOrientationConstraint(plant.world_frame(), goal.X_WG.rotation(), scene.robot.tcp_frame,
                                              RigidTransform().rotation(), f * angle)
-        if clearance:
-            self.ik.AddMinimumDistanceLowerBoundConstraint(options.margin, 0.05)
         self.prog = self.ik.get_mutable_prog()
+        if clearance:  # what ik.AddMinimumDistanceLowerBoundConstraint adds, built once per scene
+            self.prog.AddConstraint(scene.minimum_distance_constraint(options.margin, 0.05), q)
         self.base_vars = q[scene.base_q_index]
         self.arm_vars = q[scene.arm_q_index]
         nb = len(scene.base_q_index)
@@ -244,6 +247,9 @@ class GoalIK:
         self.goals = list(scene.task.ordered_goals())
         self._pose: dict[int, _Program] = {}
         self._clear: dict[int, _Program] = {}
+        # The scene's context for every program (they solve one at a time): a diagram context holds a
+        # copy of SceneGraph's state, which grows with the obstacles (see drake_bpo.scene).
+        self._context = scene.context
         lim = scene.limits
         self._lower, self._upper = lim.q_lower, lim.q_upper
         self._starts = fixed_starts(self.options.starts, lim.q_lower, lim.q_upper)
@@ -252,7 +258,7 @@ class GoalIK:
     def _program(self, i: int, clearance: bool) -> _Program:
         cache = self._clear if clearance else self._pose
         if i not in cache:
-            cache[i] = _Program(self.scene, self.goals[i], self.options, clearance)
+            cache[i] = _Program(self.scene, self.goals[i], self.options, clearance, self._context)
         return cache[i]
 
     def canonical(self, q: np.ndarray) -> np.ndarray:

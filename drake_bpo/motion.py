@@ -411,7 +411,7 @@ class MotionPlanner:
         lim = scene.limits
         self.v_max, self.a_max = lim.v_max, lim.a_max
         self.lower, self.upper = lim.q_lower, lim.q_upper
-        self._context = scene.diagram.CreateDefaultContext()
+        self._context = scene.context  # shared, see Scene.context
 
     def _time(self, qa: np.ndarray, qb: np.ndarray) -> float:
         return straight_line_time(qa, qb, self.v_max, self.a_max)
@@ -737,7 +737,6 @@ class MotionPlanner:
         ``max_duration`` [s] bounds the duration (a smoothed via path must beat the via path).
         Returns the path q(s), s ∈ [0, 1], as a BsplineTrajectory over the arm joints, or None."""
         from pydrake.planning import KinematicTrajectoryOptimization
-        from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
         from pydrake.solvers import SnoptSolver
         from pydrake.trajectories import BsplineTrajectory
 
@@ -768,9 +767,9 @@ class MotionPlanner:
         kto.AddPathPositionConstraint(full[-1], full[-1], 1.0)
         # No zero path-velocity at the ends: Toppra makes the motion rest-to-rest through ṡ, and a path
         # whose dq/ds vanishes at an end point is degenerate for it.
-        context = scene.diagram.CreateDefaultContext()
-        pc = scene.plant_context(context)
-        collision = MinimumDistanceLowerBoundConstraint(plant, opt.margin, pc, None, 0.05)
+        # One constraint per scene, in its context: building one (or a context) visits every pair of
+        # obstacles, per call.
+        collision = scene.minimum_distance_constraint(opt.margin, 0.05)
         for s in np.linspace(0.0, 1.0, opt.kto_clearance_samples)[1:-1]:
             kto.AddPathPositionConstraint(collision, float(s))
         # Warm start: the polyline through the waypoints, as control points.

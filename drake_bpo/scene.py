@@ -7,20 +7,33 @@ Frames: W world, B the robot's base (its first module's ``base`` connector), T t
 Configurations: ``q_full`` is the plant's whole position vector (base joints and arm joints);
 ``q`` is the arm's joint vector J1..Jn [rad]. :meth:`Scene.full_q` and :meth:`Scene.arm_q` convert.
 Drake objects do not pickle: each worker process builds its own Scene.
+
+Large scenes. SceneGraph keeps one filtered pair for every two proximity geometries on the same frame
+(all obstacles are on the world frame), in the model and in every context: N obstacles cost O(N²)
+memory and registration time per copy (measured: ~60 MB per copy at 1000 boxes, ~240 MB at 2000).
+So a scene given the region its base can be in (``base_region``, or a ``fixed_base``) holds only the
+obstacles that some robot geometry can come within ``SceneOptions.cull_margin`` of from some base in
+that region (:func:`robot_radius`: a bound over every joint configuration); the others cannot change
+any collision verdict or any distance up to that margin. Scenes with at least
+:data:`PROGRESS_OBSTACLES` obstacle shapes report their build on stderr.
 """
 
 from __future__ import annotations
 
 import math
-
+import sys
+import time
+from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from pydrake.common import Parallelism
-from pydrake.geometry import Box, Convex, Cylinder, Sphere
+from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, SpatialInertia, UnitInertia)
+from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
+from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, RevoluteJoint, SpatialInertia, UnitInertia,
+                                    WeldJoint)
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import Context
 
@@ -28,6 +41,9 @@ from drake_bpo.robot import Limits, RobotInPlant, RobotSpec, add_robot, limits_o
 from drake_bpo.task import Shape, Task
 
 OBSTACLE_COLOR = np.array([0.8, 0.45, 0.2, 0.6])  # RGBA
+
+#: Scenes with at least this many obstacle shapes print their build progress on stderr.
+PROGRESS_OBSTACLES = 200
 
 
 @dataclass(frozen=True)
@@ -41,12 +57,16 @@ class SceneOptions:
             edges it passes are then checked at ``edge_step_size``. 0 turns it off.
         env_padding: padding [m] added around every robot–obstacle pair in the checker's queries.
         self_padding: padding [m] between the robot's own bodies in the checker's queries.
+        cull_margin: a scene with a base region leaves out the obstacles farther than this [m] from
+            every point the robot's geometry can reach from it; distance queries up to this influence
+            distance are exact (the solver's largest is 0.1 m).
     """
 
     edge_step_size: float = 0.05
     coarse_edge_step: float = 0.4
     env_padding: float = 0.0
     self_padding: float = 0.0
+    cull_margin: float = 0.5
 
 
 def _tiny_inertia() -> SpatialInertia:
@@ -62,14 +82,39 @@ class Scene:
         options: collision-checker settings.
         fixed_base: weld the robot at this base pose X_WB instead of adding virtual base joints (the
             validator's scene).
+        base_region: (lower (3,), upper (3,)) [m]: the box of world positions p_WB the base will be
+            queried at (the solver's: the task's basePlacement box). The scene then holds only the
+            obstacles the robot can come near from there (see the module doc); queries at bases
+            outside the region may miss obstacles. Default: the fixed base's position, else no
+            region (every obstacle).
+        progress: report the build on stderr; default when the task has at least
+            :data:`PROGRESS_OBSTACLES` obstacle shapes.
+
+    Attributes:
+        obstacle_shapes: obstacle geometries of the task (mesh obstacles count their convex pieces).
+        obstacles_kept: those the scene holds (the others are out of the robot's reach).
+        robot_radius: bound [m] on the distance of any robot collision geometry from B's origin.
+        context: the scene's diagram context, shared by everything that evaluates the plant one query
+            at a time (these methods by default, the IK programs, the motion planner, SGD): each use
+            sets the configuration it needs before it reads. One context, because each holds a copy
+            of SceneGraph's state, which grows with the obstacles (see the module doc).
     """
 
     def __init__(self, task: Task, spec: RobotSpec | None = None, options: SceneOptions | None = None,
-                 fixed_base: RigidTransform | None = None):
+                 fixed_base: RigidTransform | None = None,
+                 base_region: tuple[np.ndarray, np.ndarray] | None = None, progress: bool | None = None):
+        t_start = time.perf_counter()
         self.task = task
         self.spec = spec or robot_spec()
         self.options = options or SceneOptions()
         self.fixed_base = fixed_base
+        if base_region is None and fixed_base is not None:
+            p = fixed_base.translation()
+            base_region = (p, p)
+        self.base_region = None if base_region is None else (np.asarray(base_region[0], float),
+                                                              np.asarray(base_region[1], float))
+        n_shapes = sum(len(o.shapes) for o in task.obstacles)
+        self.progress = n_shapes >= PROGRESS_OBSTACLES if progress is None else bool(progress)
         builder = RobotDiagramBuilder(time_step=0.0)
         plant = builder.plant()
         plant.mutable_gravity_field().set_gravity_vector(np.asarray(task.gravity, float))
@@ -89,9 +134,11 @@ class Scene:
         else:
             self._prismatic, self._ball = [], None
             self.robot = add_robot(plant, self.spec, plant.world_frame(), fixed_base)
-        self._add_obstacles(plant)
-        plant.Finalize()
         self.scene_graph = builder.scene_graph()
+        self.robot_radius = robot_radius(plant, self.robot, self.scene_graph.model_inspector())
+        self.obstacle_shapes = n_shapes
+        self.obstacles_kept = self._add_obstacles(plant)
+        plant.Finalize()
         self._exclude_adjacent_modules(plant, self.scene_graph)
         self.diagram = builder.Build()
         self.plant = plant
@@ -103,16 +150,52 @@ class Scene:
                                      + ([self._ball.position_start() + k for k in range(3)] if self._ball else []),
                                      dtype=int)
         self.context = self.diagram.CreateDefaultContext()
+        self._min_distance: dict[tuple[float, float], MinimumDistanceLowerBoundConstraint] = {}
+        self._say(f"scene built in {time.perf_counter() - t_start:.1f} s")
 
     # ---- building ----------------------------------------------------------------------------------
-    def _add_obstacles(self, plant) -> None:
+    def _say(self, line: str) -> None:
+        """A progress line on stderr (stdout is for the commands' machine-readable output)."""
+        if self.progress:
+            print(f"drake-bpo: {line}", file=sys.stderr, flush=True)
+
+    def _within_reach(self, X_WG: RigidTransform, geometry) -> bool:
+        """True when geometry G (pose X_WG) may come within ``cull_margin`` of the robot from some
+        base position in the base region (always True without a region)."""
+        if self.base_region is None:
+            return True
+        lo, hi = self.base_region
+        p = X_WG.translation()
+        gap = float(np.linalg.norm(p - np.clip(p, lo, hi)))  # from G's origin to the region [m]
+        return gap <= self.robot_radius + bounding_radius(geometry) + self.options.cull_margin
+
+    def _add_obstacles(self, plant) -> int:
+        """Register the obstacle geometries on the world body (those within reach of the base region);
+        returns how many were registered."""
+        from tqdm import tqdm
+
         world = plant.world_body()
-        for oi, obstacle in enumerate(self.task.obstacles):
-            for si, shape in enumerate(obstacle.shapes):
-                for pi, (geometry, X_WG) in enumerate(_drake_shapes(shape)):
-                    name = f"obstacle_{oi}_{obstacle.id}_{si}_{pi}"
-                    plant.RegisterCollisionGeometry(world, X_WG, geometry, name, _friction())
-                    plant.RegisterVisualGeometry(world, X_WG, geometry, name, OBSTACLE_COLOR)
+        shapes = [(oi, obstacle, si, shape) for oi, obstacle in enumerate(self.task.obstacles)
+                  for si, shape in enumerate(obstacle.shapes)]
+        if self.progress:
+            where = "" if self.base_region is None else " (keeping those within the robot's reach of the base region)"
+            self._say(f"building the scene: {len(shapes)} obstacle shapes{where} …")
+        kept = 0
+        # A bar on a terminal only: in a log, its redraws would be noise between the two lines.
+        bar = tqdm(shapes, desc="drake-bpo: obstacles", unit="shape", file=sys.stderr, mininterval=1.0,
+                   leave=False, disable=not (self.progress and sys.stderr.isatty()))
+        for oi, obstacle, si, shape in bar:
+            for pi, (geometry, X_WG) in enumerate(_drake_shapes(shape)):
+                if not self._within_reach(X_WG, geometry):
+                    continue
+                name = f"obstacle_{oi}_{obstacle.id}_{si}_{pi}"
+                plant.RegisterCollisionGeometry(world, X_WG, geometry, name, _friction())
+                plant.RegisterVisualGeometry(world, X_WG, geometry, name, OBSTACLE_COLOR)
+                kept += 1
+        bar.close()
+        if self.progress and self.base_region is not None:
+            self._say(f"{kept} obstacle geometries within reach of the base region, the others left out")
+        return kept
 
     def _module_groups(self) -> list[list]:
         """Bodies of each pair of neighbouring modules (each module with the next one)."""
@@ -130,9 +213,16 @@ class Scene:
 
     @cached_property
     def checker(self) -> SceneGraphCollisionChecker:
-        """The collision checker over the whole q_full (the base joints never move along an edge)."""
+        """The collision checker over the whole q_full (the base joints never move along an edge).
+
+        Its filters are SceneGraph's (:meth:`_exclude_adjacent_modules`), which it reads when built:
+        setting them again pair by pair changed only pairs of bodies without collision geometry and
+        re-applied the whole filter matrix to each of its contexts per pair, O(N²) in the obstacles
+        each time (9.5 s of the 11 s build at 1000 boxes)."""
         import logging
 
+        t0 = time.perf_counter()
+        self._say("building the collision checker …")
         instances = [self.base_instance, *self.robot.instances]
         logger = logging.getLogger("drake")
         level = logger.level
@@ -144,15 +234,18 @@ class Scene:
             self_collision_padding=self.options.self_padding,
             implicit_context_parallelism=Parallelism(1))  # one worker = one core; no thread pool
         logger.setLevel(level)
-        self._filter_adjacent_modules(checker)
+        self._say(f"collision checker built in {time.perf_counter() - t0:.1f} s")
         return checker
 
-    def _filter_adjacent_modules(self, checker: SceneGraphCollisionChecker) -> None:
-        """The same filters as :meth:`_exclude_adjacent_modules`, in the checker's own filter matrix."""
-        for group in self._module_groups():
-            for a in range(len(group)):
-                for b in range(a + 1, len(group)):
-                    checker.SetCollisionFilteredBetween(group[a], group[b], True)
+    def minimum_distance_constraint(self, bound: float, influence: float) -> MinimumDistanceLowerBoundConstraint:
+        """MinimumDistanceLowerBoundConstraint(bound [m], influence offset [m]) over q_full, evaluated in
+        :attr:`context`; one per (bound, influence), shared by every program that adds it (building one
+        visits every pair of proximity geometries: ~0.3 s at 1000 obstacles in reach)."""
+        key = (float(bound), float(influence))
+        if key not in self._min_distance:
+            self._min_distance[key] = MinimumDistanceLowerBoundConstraint(
+                self.plant, key[0], self.plant_context(), None, key[1])
+        return self._min_distance[key]
 
     # ---- configurations ----------------------------------------------------------------------------
     @property
@@ -226,8 +319,16 @@ class Scene:
                      which: str = "all") -> float:
         """Smallest signed distance [m] (less the checker's padding) over the non-filtered pairs,
         capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot);
-        −inf when the distance query fails (see :meth:`collision_free`)."""
+        −inf when the distance query fails (see :meth:`collision_free`).
+
+        Raises:
+            ValueError: when ``influence`` exceeds ``cull_margin`` on a scene that left obstacles out
+                (a distance that far could be to an obstacle it does not hold)."""
         from pydrake.planning import RobotCollisionType
+
+        if influence > self.options.cull_margin and self.obstacles_kept < self.obstacle_shapes:
+            raise ValueError(f"min_distance: influence {influence} m exceeds the scene's cull_margin "
+                             f"{self.options.cull_margin} m, within which it holds every obstacle")
 
         try:
             clearance = self.checker.CalcRobotClearance(self.full_q(X_WB, q), influence)
@@ -265,3 +366,66 @@ def _drake_shapes(shape: Shape) -> list[tuple[object, RigidTransform]]:
 
         return [(Convex(str(p)), shape.X_WS) for p in convex_pieces(shape.mesh_file, tuple(shape.scale))]
     raise ValueError(f"unknown shape kind {shape.kind!r}")
+
+
+def bounding_radius(shape) -> float:
+    """Radius [m] of a ball about the shape's frame origin that holds the shape (inf if unknown)."""
+    if isinstance(shape, Box):
+        return 0.5 * float(np.linalg.norm([shape.width(), shape.depth(), shape.height()]))
+    if isinstance(shape, Sphere):
+        return float(shape.radius())
+    if isinstance(shape, Cylinder):
+        return float(math.hypot(shape.radius(), 0.5 * shape.length()))
+    if isinstance(shape, Capsule):
+        return float(shape.radius() + 0.5 * shape.length())
+    if isinstance(shape, Ellipsoid):
+        return float(max(shape.a(), shape.b(), shape.c()))
+    if isinstance(shape, (Convex, Mesh)):
+        hull = shape.GetConvexHull()
+        return float(max(np.linalg.norm(hull.vertex(i)) for i in range(hull.num_vertices())))
+    return math.inf
+
+
+def _joint_offset(joint) -> float:
+    """Bound [m] on the distance between the origins of a joint's parent and child bodies, over the
+    joint's whole range: |p_PF| + |p_FM| + |p_MC| (inf for joint types not handled here)."""
+    offset = (np.linalg.norm(joint.frame_on_parent().GetFixedPoseInBodyFrame().translation())
+              + np.linalg.norm(joint.frame_on_child().GetFixedPoseInBodyFrame().translation()))
+    if isinstance(joint, RevoluteJoint):
+        return float(offset)
+    if isinstance(joint, WeldJoint):
+        return float(offset + np.linalg.norm(joint.X_FM().translation()))
+    if isinstance(joint, PrismaticJoint):
+        return float(offset + max(abs(joint.position_lower_limit()), abs(joint.position_upper_limit())))
+    return math.inf
+
+
+def robot_radius(plant, robot: RobotInPlant, inspector) -> float:
+    """Bound [m] on the distance from the base frame B's origin of any point of the robot's collision
+    geometry, for every joint configuration: the joint offsets summed along the kinematic tree from
+    B's body (triangle inequality), plus each geometry's offset and bounding radius. Works on an
+    unfinalized plant."""
+    bodies = {int(b.index()): b for module in robot.bodies_per_module for b in module}
+    root = robot.base_frame.body()
+    reach = {int(root.index()): float(np.linalg.norm(robot.base_frame.GetFixedPoseInBodyFrame().translation()))}
+    edges: dict[int, list[tuple[int, float]]] = {i: [] for i in bodies}
+    for ji in plant.GetJointIndices():
+        joint = plant.get_joint(ji)
+        a, b = int(joint.parent_body().index()), int(joint.child_body().index())
+        if a in bodies and b in bodies:
+            d = _joint_offset(joint)
+            edges[a].append((b, d))
+            edges[b].append((a, d))
+    queue = deque([int(root.index())])
+    while queue:  # a tree: the first path found to a body is its only one
+        a = queue.popleft()
+        for b, d in edges[a]:
+            if b not in reach:
+                reach[b] = reach[a] + d
+                queue.append(b)
+    radius = 0.0
+    for i, body in bodies.items():
+        for g in plant.GetCollisionGeometriesForBody(body):
+            extent = np.linalg.norm(inspector.GetPoseInFrame(g).translation()) + bounding_radius(inspector.GetShape(g))
+            radius = max(radius, reach.get(i, math.inf) + float(extent))
+    return radius

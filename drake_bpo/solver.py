@@ -188,23 +188,31 @@ def reach_of(spec: RobotSpec) -> Reach:
 
 
 class TaskSolver:
-    """Evaluates base poses of one task; builds the scene once.
+    """Evaluates base poses of one task; builds the scene and its collision checker once.
 
     Args:
         task: the task (goals must be of type ``reach``; others raise UnsupportedError here).
         spec: the robot; default the study's module order.
         options: stage settings.
+        progress: report the build of a large scene on stderr (default: see ``drake_bpo.scene``).
 
     The result of :meth:`evaluate` depends on the task, the base pose and the options only (see the
     module doc).
     """
 
-    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None):
+    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None,
+                 progress: bool | None = None):
         task.require_supported()
         self.task = task
         self.spec = spec or robot_spec()
         self.options = options or SolverOptions()
-        self.scene = Scene(task, self.spec, self.options.scene)
+        # Every base the solver queries lies in the basePlacement box (the 'base' stage rejects the
+        # others first), so the scene holds only the obstacles the robot can reach from there.
+        self.scene = Scene(task, self.spec, self.options.scene, base_region=task.base.position_bounds(),
+                           progress=progress)
+        # Built here, not in the first evaluation: a large scene's checker would use up that
+        # evaluation's CPU timeout, and its cost would depend on what was evaluated before.
+        self.scene.checker
         self.ik = GoalIK(self.scene, self.options.ik)
         self.motion = MotionPlanner(self.scene, self.options.motion)
         self.reach = reach_of(self.spec)

@@ -131,7 +131,7 @@ class AdamSGD(Optimizer):
             raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
         self.scene = solver.scene if solver is not None else None
         self.goals = list(solver.goals) if solver is not None else []
-        self._ctx = self.scene.diagram.CreateDefaultContext() if self.scene is not None else None
+        self._ctx = self.scene.context if self.scene is not None else None  # shared, see Scene.context
         self.descents = 0
         self.converged = 0
 
