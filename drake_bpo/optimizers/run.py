@@ -114,9 +114,10 @@ class TraceWriter:
 
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
-               goal_order: str = "task"):
+               goal_order: str = "task", quiet: bool = False):
     """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
-    solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``."""
+    solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
+    progress lines from building a large scene either."""
     from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names, run
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
@@ -124,7 +125,8 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
     optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
     budget = Budget(budget_s)  # the budget covers building the scene too
     if solver is None:
-        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order))
+        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order),
+                            progress=False if quiet else None)
     space = make_space(space_name, task)
     opt = make_optimizer(optimizer, space, seed=seed, solver=solver, **(params or {}))
     callbacks = []
@@ -246,7 +248,7 @@ def solve_cli(args) -> int:
           f"budget {args.budget:g} s CPU, seed {args.seed}")
     result, solver = solve_task(task, args.optimizer, args.space, args.budget, args.seed,
                                 failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
-                                progress=progress, goal_order=args.goal_order)
+                                progress=progress, goal_order=args.goal_order, quiet=args.no_progress)
     summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
