@@ -48,14 +48,6 @@ def best_row(rows: list[dict]) -> dict | None:
     return best
 
 
-def check_failure_cost(value: float) -> float:
-    """The failure cost [s] as a float; one that is not finite or not positive is refused (ValueError)."""
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"the failure cost must be a positive, finite number of seconds, but got {value!r}")
-    return v
-
-
 def check_int(name: str, value: Any, minimum: int) -> int:
     """A whole-number hyperparameter: ``value`` as an int, refused (ValueError) when it is not a whole
     number (2.7, '3', True) or below ``minimum``."""

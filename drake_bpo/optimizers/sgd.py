@@ -29,11 +29,11 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RigidTransform
 
-from drake_bpo.ik import angular_distance, dls_step
+from drake_bpo.ik import IKOptions, angular_distance, dls_step
 from drake_bpo.optimizers.base import Optimizer, check_int, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
-DISTINCT = 0.3  # two screen postures are distinct when a joint differs by more than this [rad] modulo 2π
+DISTINCT = IKOptions.distinct  # screen postures are distinct as the solver's IK counts them [rad] modulo 2π
 
 
 def pose_distance(X_WT: RigidTransform, X_WG: RigidTransform) -> float:
