@@ -45,8 +45,8 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
     task = load_task(Path(task_path))
     optimizer_names()  # imports before the budget starts, as solve_task does
     budget = Budget(limit_s)
-    solver = TaskSolver(task, options=SolverOptions(failure_cost=default_failure_cost(task_set_of_file(Path(task_path)))),
-                        seed=seed)
+    solver = TaskSolver(task, options=SolverOptions(failure_cost=default_failure_cost(task_set_of_file(Path(task_path))),
+                                                    goal_order="file"))
     space = make_space(space_name, task)
     opt = make_optimizer(optimizer, space, seed=seed, solver=solver)
     row = {"task": Path(task_path).stem, "optimizer": optimizer, "space": space_name, "seed": seed,

@@ -1,0 +1,48 @@
+"""The study scripts' own code paths on the bundled example task (real solver, tiny budgets).
+
+The figures of these scripts are measured by running them; these tests only keep them runnable and their
+bookkeeping right when the library under them changes."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from drake_bpo.generate import example_task_path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "studies"))
+
+
+def test_profile_first_success_runs_on_the_example_task():
+    from profile_first_success import profile_one
+
+    row = profile_one(str(example_task_path()), "random", "xyz", 1, 20.0)
+    assert row["evals"] >= 1
+    assert math.isfinite(row["first"]) and row["first"] >= row["scene"]
+    assert row["ik"] > 0 and row["motion"] > 0
+
+
+def test_bench_optimizers_counts_evaluations_to_the_first_success(tmp_path):
+    out = tmp_path / "bench"
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "bench_optimizers.py"), "--tasks",
+                           str(example_task_path()), "--optimizers", "random", "--spaces", "xyz", "--budget", "2",
+                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert "evals to 1st" in proc.stdout, proc.stdout + proc.stderr
+    summary = pd.read_csv(out / "summary.csv")
+    from bench_optimizers import first_success_evals
+
+    from drake_bpo.study.runner import load_evaluations
+
+    ev = load_evaluations(out)
+    counts = first_success_evals(ev)
+    assert len(counts) == 1
+    (run_id, n), = counts.items()
+    flags = ev["success"].astype(str).str.lower().eq("true").tolist()
+    expected = flags.index(True) + 1 if True in flags else math.inf
+    assert n == expected
+    assert summary["median_first_success_evals"].iloc[0] == n
