@@ -62,6 +62,28 @@ def cmd_robot(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---- prepare ------------------------------------------------------------------------------------------
+def cmd_prepare(args: argparse.Namespace) -> int:
+    from drake_bpo.meshes import prepare
+    from drake_bpo.optimizers.run import say
+    from drake_bpo.study.runner import expand_tasks
+    from drake_bpo.task import load_task
+
+    failed = 0
+    for path in expand_tasks(args.tasks):
+        try:
+            decompositions = prepare(load_task(path), say=say)
+        except DrakeBpoError as e:
+            print(f"drake-bpo prepare: error: {e}", file=sys.stderr)
+            failed += 1
+            continue
+        made = sum(not d.cached for d in decompositions)
+        pieces = sum(len(d.paths) for d in decompositions)
+        print(f"{path}: {len(decompositions)} mesh obstacle shape(s), {pieces} convex pieces "
+              f"({made} decomposed now, {len(decompositions) - made} already cached)")
+    return 1 if failed else 0
+
+
 # ---- evaluate -----------------------------------------------------------------------------------------
 def _base_pose(values: list[float]):
     from drake_bpo.space import pose_from_xyz_rotvec
@@ -89,6 +111,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"drake-bpo evaluate: error: {problem}", file=sys.stderr)
         return 2
     task = load_task(args.task)
+    from drake_bpo.meshes import prepare
+    from drake_bpo.optimizers.run import say
+
+    prepare(task, say=say)
     solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost, goal_order=args.goal_order))
     if args.base_of is not None:
         from drake_bpo.solution import load_solution
@@ -124,7 +150,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     task = load_task(args.task)
     solution = load_solution(args.solution)
-    report = validate(task, solution)
+    from drake_bpo.scene import DEFAULT_MARGIN
+
+    report = validate(task, solution, margin=DEFAULT_MARGIN if args.margin is None else args.margin)
     print(report.text())
     return 0 if report.valid else 1
 
@@ -161,6 +189,19 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_cli(args)
 
 
+def _distance(text: str) -> float:
+    """argparse type: a finite distance >= 0 [m]."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a distance in m, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a distance >= 0 in m, got {text!r}")
+    return v
+
+
 def _goal_order_argument(s: argparse.ArgumentParser) -> None:
     s.add_argument("--goal-order", choices=["task", "file"], default="task",
                    help="task: choose the order of the goals where the task leaves it free (default); "
@@ -175,6 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("inspect", help="load tasks and print a summary of each (exit 1 if any is invalid)")
     s.add_argument("tasks", nargs="+", type=Path, metavar="TASK", help="CoBRA task JSON files")
     s.set_defaults(func=cmd_inspect)
+
+    s = sub.add_parser("prepare", help="decompose the mesh obstacles of tasks into the cache ahead of a study "
+                                       "(solve and bench do it too, before their budgets start)")
+    s.add_argument("tasks", nargs="+", metavar="TASK", help="task files, folders (every *.json below) or globs")
+    s.set_defaults(func=cmd_prepare)
 
     s = sub.add_parser("robot", help="print the assembled robot (joints, limits, reach); export it as URDF")
     s.add_argument("--modules", nargs="+", default=None, metavar="ID",
@@ -200,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("validate", help="re-check a solution from scratch (exit 0 valid, 1 invalid)")
     s.add_argument("task", type=Path)
     s.add_argument("solution", type=Path)
+    s.add_argument("--margin", type=_distance, default=None, metavar="M",
+                   help="clearance [m] demanded between the robot and the obstacles and between robot bodies "
+                        "that are not neighbouring modules (default: the solver's margin, 0.01; 0 checks "
+                        "contact only)")
     s.set_defaults(func=cmd_validate)
 
     s = sub.add_parser("solve", help="optimize the base pose of a task (default: the bundled example)")

@@ -15,7 +15,8 @@ the task, the base and the options only — never on a random seed or on what wa
    :func:`canonical`); their 2π-shifted twins are nodes of the tour search (``drake_bpo.motion``), not
    separate solves. Since every posture is aimed at the nominal pose, each is a point, not a region, and
    it moves continuously with the base.
-4. Each posture is checked with the collision checker (``margin`` to obstacles and to the robot itself)
+4. Each posture is checked with the collision checker (the scene's ``margin`` to obstacles and to the robot
+   itself)
    and, when the task has a ``tau`` constraint, for static (gravity) torque; the clear ones are the
    goal's solutions. Only when none is clear, the clearance program (the same plus
    MinimumDistanceLowerBoundConstraint, inside ``clearance_tolerance`` of the goal's tolerance) re-solves
@@ -104,7 +105,8 @@ class IKOptions:
         flips: use ``POSTURE_FLIPS`` (arms of the default kind); without them every start is tried.
         clearance_solves: at most this many clearance-program solves per goal (only when no posture
             is clear).
-        margin: clearance [m] every IK solution keeps from obstacles and from the robot itself.
+        clearance_share: the clearance program demands the scene's margin plus this [m], so that its
+            answers (SNOPT's constraint tolerance ~1e-6) pass the collision check at the margin.
         pose_tolerance: the share of each goal tolerance that the posture search aims for: the
             postures are the nominal pose's, to within this share of the tolerance.
         clearance_tolerance: the share of each goal tolerance the clearance program may use to clear
@@ -117,7 +119,7 @@ class IKOptions:
     flip_solves: int = 10
     flips: bool = True
     clearance_solves: int = 3
-    margin: float = 0.01
+    clearance_share: float = 0.001
     pose_tolerance: float = 0.01
     clearance_tolerance: float = 0.5
     distinct: float = 0.3
@@ -145,7 +147,8 @@ class _Program:
 
     def __init__(self, scene: Scene, goal: Goal, options: IKOptions, clearance: bool, context: Context):
         """The pose program aims within ``options.pose_tolerance`` of the goal's tolerance, the clearance
-        program within ``options.clearance_tolerance`` (and keeps ``options.margin``). ``context``: the
+        program within ``options.clearance_tolerance`` (and keeps the scene's margin plus
+        ``options.clearance_share``). ``context``: the
         diagram context the program evaluates its constraints in (set from the decision variables at
         every evaluation, so programs that never solve at the same time can share one)."""
         self.scene = scene
@@ -169,7 +172,8 @@ class _Program:
                                              RigidTransform().rotation(), f * angle)
         self.prog = self.ik.get_mutable_prog()
         if clearance:  # what ik.AddMinimumDistanceLowerBoundConstraint adds, built once per scene
-            self.prog.AddConstraint(scene.minimum_distance_constraint(options.margin, 0.05), q)
+            bound = scene.options.margin + options.clearance_share
+            self.prog.AddConstraint(scene.minimum_distance_constraint(bound, 0.05), q)
         self.base_vars = q[scene.base_q_index]
         self.arm_vars = q[scene.arm_q_index]
         nb = len(scene.base_q_index)
@@ -179,9 +183,9 @@ class _Program:
         self.q_all = q
 
     def _pin_base(self, X_WB: RigidTransform | None) -> None:
-        """Bound the virtual base coordinates to X_WB (nothing to do on a fixed-base scene)."""
+        """Bound the virtual base coordinates to X_WB (``None``: the scene's fixed base)."""
         if self.base_binding is not None:
-            b = self.scene.base_coordinates(X_WB)
+            b = self.scene.base_coordinates(self.scene.base_pose(X_WB))
             self.base_binding.evaluator().set_bounds(b, b)
 
     def solve(self, X_WB: RigidTransform | None, q0: np.ndarray) -> np.ndarray | None:
@@ -276,12 +280,11 @@ class GoalIK:
         return bool(np.all(np.abs(tau) <= self.scene.limits.tau_max))
 
     def check(self, X_WB: RigidTransform | None, q: np.ndarray) -> tuple[str, float]:
-        """('', d) when q keeps the margin (d = smallest distance, m) and the static torque limits;
-        else ('clearance', d) or ('static torque over limit', d)."""
-        d = self.scene.min_distance(X_WB, q, influence=self.options.margin + 0.05)
-        # The checker's distances are less its padding; the margin is on the true distance.
-        padding = max(self.scene.options.env_padding, self.scene.options.self_padding)
-        if d + padding < 0.9 * self.options.margin:
+        """('', d) when q keeps the scene's margin and the static torque limits, else ('clearance', d)
+        or ('static torque over limit', d); d [m] is the smallest distance less the margin (the
+        checker's), so the margin holds exactly when d >= 0."""
+        d = self.scene.min_distance(X_WB, q, influence=0.05)
+        if d < 0:
             return "clearance", d
         if self.check_torque and not self.torque_ok(X_WB, q):
             return "static torque over limit", d

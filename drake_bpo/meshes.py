@@ -409,3 +409,30 @@ def _remove_stale(root: Path, age: float = 24 * 3600.0) -> None:
                 shutil.rmtree(p, ignore_errors=True)
         except OSError:
             pass
+
+
+def mesh_shapes(task) -> list:
+    """The mesh shapes of a task's obstacles (:class:`drake_bpo.task.Shape` with ``kind == "mesh"``)."""
+    return [shape for obstacle in task.obstacles for shape in obstacle.shapes if shape.kind == "mesh"]
+
+
+def prepare(task, *, say=None, cache_dir: str | Path | None = None) -> list[Decomposition]:
+    """Decompose every mesh obstacle of ``task`` that is not in the cache yet (the scene then only reads
+    the cache). ``say(line)`` hears one line before each decomposition that has to run (tens of
+    seconds for a scanned machine) and one after it. Returns one :class:`Decomposition` per mesh shape.
+
+    The solver's CPU-time budgets start after this (``drake_bpo.optimizers.run.solve_task``), so a
+    first run on a new mesh task gets the same budget for its search as a cached one."""
+    out = []
+    root = (Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()).absolute()
+    for shape in mesh_shapes(task):
+        scale = tuple(shape.scale)
+        key = cache_key(shape.mesh_file, scale)
+        if say is not None and _read_entry(root / key, key) is None:
+            say(f"decomposing mesh {Path(shape.mesh_file).name} into convex pieces (CoACD; once, then cached) …")
+        d = decompose(shape.mesh_file, scale, cache_dir=cache_dir)
+        if say is not None and not d.cached:
+            say(f"{Path(shape.mesh_file).name}: {len(d.paths)} convex pieces from {d.n_triangles} triangles "
+                f"in {d.seconds:.1f} s (cached in {d.entry})")
+        out.append(d)
+    return out

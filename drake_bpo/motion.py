@@ -72,7 +72,8 @@ class MotionOptions:
         exact_order_goals: with a free goal order, every cyclic order is searched up to this many goals.
         kto_control_points: control points of a KTO segment.
         kto_clearance_samples: normalized times at which KTO constrains the clearance.
-        margin: clearance [m] that KTO keeps (robot–obstacle and robot–robot).
+        kto_margin_share: KTO's clearance constraint demands the scene's margin plus this [m], so that
+            its path passes the dense re-check at the margin between its constrained samples.
         dense_samples: samples along an optimized path for the dense re-check (plus edge checks
             between consecutive samples at the checker's step).
         retract_distances: distances [m] by which the TCP moves away (see :meth:`MotionPlanner.retracts`)
@@ -92,7 +93,7 @@ class MotionOptions:
     exact_order_goals: int = 7
     kto_control_points: int = 10
     kto_clearance_samples: int = 24
-    margin: float = 0.005
+    kto_margin_share: float = 0.001
     dense_samples: int = 200
     retract_distances: tuple[float, ...] = (0.1, 0.2, 0.35)
     via_samples: int = 200
@@ -769,7 +770,7 @@ class MotionPlanner:
         # whose dq/ds vanishes at an end point is degenerate for it.
         # One constraint per scene, in its context: building one (or a context) visits every pair of
         # obstacles, per call.
-        collision = scene.minimum_distance_constraint(opt.margin, 0.05)
+        collision = scene.minimum_distance_constraint(scene.options.margin + opt.kto_margin_share, 0.05)
         for s in np.linspace(0.0, 1.0, opt.kto_clearance_samples)[1:-1]:
             kto.AddPathPositionConstraint(collision, float(s))
         # Warm start: the polyline through the waypoints, as control points.

@@ -42,6 +42,10 @@ from drake_bpo.task import Shape, Task
 
 OBSTACLE_COLOR = np.array([0.8, 0.45, 0.2, 0.6])  # RGBA
 
+#: The clearance [m] a solution keeps from obstacles and between non-neighbouring robot bodies, as the
+#: validator checks it and the solver plans it (``SolverOptions.margin``, ``validate(margin=...)``).
+DEFAULT_MARGIN = 0.01
+
 #: Scenes with at least this many obstacle shapes print their build progress on stderr.
 PROGRESS_OBSTACLES = 200
 
@@ -55,8 +59,10 @@ class SceneOptions:
         coarse_edge_step: a first pass over each edge at this larger step [rad] rejects most colliding
             edges at a fraction of the cost (measured: 2.3x faster on the edges motion planning tests);
             edges it passes are then checked at ``edge_step_size``. 0 turns it off.
-        env_padding: padding [m] added around every robot–obstacle pair in the checker's queries.
-        self_padding: padding [m] between the robot's own bodies in the checker's queries.
+        margin: the clearance [m] every collision query of the scene demands, robot–obstacle and
+            robot–robot (between bodies that are not neighbouring modules): the collision checker's
+            environment and self padding, so "collision-free" means "at least this far apart" and
+            :meth:`Scene.min_distance` reports distances less it. 0 checks contact only.
         cull_margin: a scene with a base region leaves out the obstacles farther than this [m] from
             every point the robot's geometry can reach from it; distance queries up to this influence
             distance are exact (the solver's largest is 0.1 m).
@@ -64,8 +70,7 @@ class SceneOptions:
 
     edge_step_size: float = 0.05
     coarse_edge_step: float = 0.4
-    env_padding: float = 0.0
-    self_padding: float = 0.0
+    margin: float = 0.0
     cull_margin: float = 0.5
 
 
@@ -80,8 +85,11 @@ class Scene:
         task: the task whose obstacles and gravity the scene holds.
         spec: the robot (module order); default the study's robot.
         options: collision-checker settings.
-        fixed_base: weld the robot at this base pose X_WB instead of adding virtual base joints (the
-            validator's scene).
+        fixed_base: hold the robot at this base pose X_WB (the validator's scene): a query with
+            ``X_WB=None`` places the base there. The base stays on the virtual joints rather than
+            welded to the world, because a weld puts the robot's first module in the world's weld
+            group, and Drake filters collisions within a weld group: the pedestal would never be
+            checked against the obstacles (which are on the world body).
         base_region: (lower (3,), upper (3,)) [m]: the box of world positions p_WB the base will be
             queried at (the solver's: the task's basePlacement box). The scene then holds only the
             obstacles the robot can come near from there (see the module doc); queries at bases
@@ -119,21 +127,17 @@ class Scene:
         plant = builder.plant()
         plant.mutable_gravity_field().set_gravity_vector(np.asarray(task.gravity, float))
         base_instance = plant.AddModelInstance("virtual_base")
-        if fixed_base is None:
-            names = ["base_x", "base_y", "base_z", "base_rot"]
-            bodies = [plant.AddRigidBody(n, base_instance, _tiny_inertia()) for n in names]
-            parent = plant.world_frame()
-            self._prismatic = []
-            for axis, body in zip(np.eye(3), bodies[:3]):
-                j = plant.AddJoint(PrismaticJoint(f"{body.name()}_joint", parent, body.body_frame(), axis,
-                                                  -1e3, 1e3))
-                self._prismatic.append(j)
-                parent = body.body_frame()
-            self._ball = plant.AddJoint(BallRpyJoint("base_rot_joint", parent, bodies[3].body_frame()))
-            self.robot: RobotInPlant = add_robot(plant, self.spec, bodies[3].body_frame())
-        else:
-            self._prismatic, self._ball = [], None
-            self.robot = add_robot(plant, self.spec, plant.world_frame(), fixed_base)
+        names = ["base_x", "base_y", "base_z", "base_rot"]
+        bodies = [plant.AddRigidBody(n, base_instance, _tiny_inertia()) for n in names]
+        parent = plant.world_frame()
+        self._prismatic = []
+        for axis, body in zip(np.eye(3), bodies[:3]):
+            j = plant.AddJoint(PrismaticJoint(f"{body.name()}_joint", parent, body.body_frame(), axis,
+                                              -1e3, 1e3))
+            self._prismatic.append(j)
+            parent = body.body_frame()
+        self._ball = plant.AddJoint(BallRpyJoint("base_rot_joint", parent, bodies[3].body_frame()))
+        self.robot: RobotInPlant = add_robot(plant, self.spec, bodies[3].body_frame())
         self.scene_graph = builder.scene_graph()
         self.robot_radius = robot_radius(plant, self.robot, self.scene_graph.model_inspector())
         self.obstacle_shapes = n_shapes
@@ -147,8 +151,7 @@ class Scene:
         self.arm_q_index = self.robot.position_indices()
         self.arm_v_index = self.robot.velocity_indices()
         self.base_q_index = np.array([j.position_start() for j in self._prismatic]
-                                     + ([self._ball.position_start() + k for k in range(3)] if self._ball else []),
-                                     dtype=int)
+                                     + [self._ball.position_start() + k for k in range(3)], dtype=int)
         self.context = self.diagram.CreateDefaultContext()
         self._min_distance: dict[tuple[float, float], MinimumDistanceLowerBoundConstraint] = {}
         self._say(f"scene built in {time.perf_counter() - t_start:.1f} s")
@@ -230,8 +233,8 @@ class Scene:
         checker = SceneGraphCollisionChecker(
             model=self.diagram, robot_model_instances=instances,
             edge_step_size=self.options.edge_step_size,
-            env_collision_padding=self.options.env_padding,
-            self_collision_padding=self.options.self_padding,
+            env_collision_padding=self.options.margin,
+            self_collision_padding=self.options.margin,
             implicit_context_parallelism=Parallelism(1))  # one worker = one core; no thread pool
         logger.setLevel(level)
         self._say(f"collision checker built in {time.perf_counter() - t0:.1f} s")
@@ -257,11 +260,17 @@ class Scene:
         rpy = RollPitchYaw(X_WB.rotation()).vector()
         return np.concatenate([X_WB.translation(), rpy])
 
+    def base_pose(self, X_WB: RigidTransform | None = None) -> RigidTransform:
+        """X_WB itself, or for ``None`` the scene's ``fixed_base`` (the identity on a scene without one)."""
+        if X_WB is not None:
+            return X_WB
+        return self.fixed_base if self.fixed_base is not None else RigidTransform()
+
     def full_q(self, X_WB: RigidTransform | None, q: np.ndarray) -> np.ndarray:
-        """The plant's position vector for base pose X_WB (ignored on a fixed-base scene) and arm q."""
+        """The plant's position vector for base pose X_WB and arm q; ``X_WB=None`` is the scene's
+        ``fixed_base`` (the identity on a scene without one)."""
         q_full = np.zeros(self.plant.num_positions())
-        if self.base_q_index.size:
-            q_full[self.base_q_index] = self.base_coordinates(X_WB if X_WB is not None else RigidTransform())
+        q_full[self.base_q_index] = self.base_coordinates(self.base_pose(X_WB))
         q_full[self.arm_q_index] = q
         return q_full
 
@@ -317,7 +326,7 @@ class Scene:
 
     def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
                      which: str = "all") -> float:
-        """Smallest signed distance [m] (less the checker's padding) over the non-filtered pairs,
+        """Smallest signed distance [m] less the scene's ``margin`` over the non-filtered pairs,
         capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot);
         −inf when the distance query fails (see :meth:`collision_free`).
 

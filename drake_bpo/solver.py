@@ -29,7 +29,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -37,7 +37,7 @@ from pydrake.math import RigidTransform
 from drake_bpo.ik import GoalIK, IKOptions
 from drake_bpo.motion import MotionOptions, MotionPlanner
 from drake_bpo.robot import Reach, Robot, RobotSpec, robot_spec
-from drake_bpo.scene import Scene, SceneOptions
+from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
 from drake_bpo.task import Task
 
 STAGES = ("base", "reach", "ik", "collision_free_ik", "motion", "timing")
@@ -55,7 +55,14 @@ class SolverOptions:
             free (``allGoalsFulfilled``) and keeps the task's order where it fixes it
             (``allGoalsFulfilledInOrder``); ``"file"``: always the order of the task file (the study's
             protocol).
-        scene: collision-checker settings (padding [m] and edge step [rad]) used while planning.
+        margin: the clearance [m] the solution keeps from obstacles and between robot bodies that are
+            not neighbouring modules, as the validator checks it (``validate(margin=...)``, 1 cm by
+            default). The pedestal keeps it too.
+        margin_slack: the extra clearance [m] the planner demands where it checks (IK postures, every
+            ``scene.edge_step_size`` rad along an edge, via and KTO samples): the timed trajectory's
+            samples, which the validator checks, lie between those points. So the planning scene's
+            margin is ``margin + margin_slack`` (12 mm by default); ``scene.margin`` is set from them.
+        scene: collision-checker settings (edge steps [rad], culling) used while planning.
         ik, motion: stage settings.
     """
 
@@ -63,14 +70,24 @@ class SolverOptions:
     dwell: float = 0.1
     timeout: float = 10.0
     goal_order: str = "task"
-    scene: SceneOptions = field(default_factory=lambda: SceneOptions(edge_step_size=0.02, env_padding=0.005,
-                                                                     self_padding=0.005))
+    margin: float = DEFAULT_MARGIN
+    margin_slack: float = 0.002
+    scene: SceneOptions = field(default_factory=lambda: SceneOptions(edge_step_size=0.02))
     ik: IKOptions = field(default_factory=IKOptions)
     motion: MotionOptions = field(default_factory=MotionOptions)
 
     def __post_init__(self) -> None:
         if self.goal_order not in GOAL_ORDERS:
             raise ValueError(f"goal_order must be one of {', '.join(GOAL_ORDERS)}, but got {self.goal_order!r}")
+        for name in ("margin", "margin_slack"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a distance >= 0 [m], but got {v!r}")
+
+    @property
+    def planning_scene(self) -> SceneOptions:
+        """``scene`` with the planning margin ``margin + margin_slack``."""
+        return replace(self.scene, margin=self.margin + self.margin_slack)
 
 
 #: values of SolverOptions.goal_order
@@ -208,7 +225,7 @@ class TaskSolver:
         self.options = options or SolverOptions()
         # Every base the solver queries lies in the basePlacement box (the 'base' stage rejects the
         # others first), so the scene holds only the obstacles the robot can reach from there.
-        self.scene = Scene(task, self.spec, self.options.scene, base_region=task.base.position_bounds(),
+        self.scene = Scene(task, self.spec, self.options.planning_scene, base_region=task.base.position_bounds(),
                            progress=progress)
         # Built here, not in the first evaluation: a large scene's checker would use up that
         # evaluation's CPU timeout, and its cost would depend on what was evaluated before.

@@ -1,7 +1,7 @@
 """The independent validator: re-checks a CoBRA solution from scratch.
 
 It shares nothing with the solver but the task reader, the robot assembly and Drake: it builds a fresh
-scene with the robot welded at the solution's base pose and checks, sample by sample,
+scene with the robot held at the solution's base pose and checks, sample by sample,
 
 - the base pose lies inside the task's basePlacement box;
 - the module order is a valid robot of the bundled module set;
@@ -12,7 +12,9 @@ scene with the robot welded at the solution's base pose and checks, sample by sa
   torques (inverse dynamics, incl. gravity) too when the task has a ``tau`` joint constraint;
 - q, dq and ddq agree with each other (trapezoidal finite differences at the time step, with a bound
   that follows from the acceleration limits), so a jump between samples cannot hide;
-- no collision at any sample, nor on the straight joint-space motion between consecutive samples;
+- the clearance ``margin`` (1 cm by default; 0 checks contact only) at every sample and on the straight
+  joint-space motion between consecutive samples (every ``edge_step`` rad), between every robot body and
+  every obstacle — the pedestal included — and between robot bodies that are not neighbouring modules;
 - the reported cost equals the trajectory's duration (cost function ``cyc``).
 
 Units: m, rad, rad/s, rad/s², N·m, s.
@@ -20,11 +22,13 @@ Units: m, rad, rad/s, rad/s², N·m, s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from drake_bpo.errors import DrakeBpoError
+from drake_bpo.scene import DEFAULT_MARGIN
 from drake_bpo.solution import Solution
 from drake_bpo.task import Task
 
@@ -62,10 +66,20 @@ def _first_index(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
-def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_reasons_per_check: int = 3) -> ValidationReport:
-    """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution."""
+def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, edge_step: float = 0.01,
+             max_reasons_per_check: int = 3) -> ValidationReport:
+    """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution.
+
+    Args:
+        margin: the clearance [m] demanded between the robot and the obstacles and between robot
+            bodies that are not neighbouring modules (0: contact only).
+        edge_step: the joint-space step [rad] of the check between consecutive samples.
+    """
     from drake_bpo.robot import robot_spec
     from drake_bpo.scene import Scene, SceneOptions
+
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"validate: margin must be a distance >= 0 [m], but got {margin!r}")
 
     rep = ValidationReport()
     if solution.task_id != task.id:
@@ -79,7 +93,8 @@ def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_rea
         rep.fail(f"robot: {e}")
         return rep
     # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
-    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0), fixed_base=X_WB)
+    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, margin=margin),
+                  fixed_base=X_WB)
     lim = scene.limits
     t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
     n = scene.num_joints
@@ -212,13 +227,72 @@ def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
         free = [scene.collision_free(None, qk) for qk in q]
     bad = [k for k, f in enumerate(free) if not f]
     for k in bad[:max_reasons]:
-        rep.fail(f"collision: the robot collides (or cannot be checked) at t = {t[k]:.3f} s")
+        rep.fail(f"collision: {_closest_pair(scene, q[k])} at t = {t[k]:.3f} s")
     edges = 0
     for k in range(len(q) - 1):
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
         if not scene.edge_free(None, q[k], q[k + 1]):
-            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s collides")
+            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s comes closer than "
+                     f"{_mm(scene.options.margin)} ({_closest_on_edge(scene, q[k], q[k + 1])})")
             break
     rep.checked["edges"] = edges
+
+
+def _mm(d: float) -> str:
+    return f"{d * 1000:.1f} mm"
+
+
+def _geometry_owner(scene, inspector, geometry_id) -> str:
+    """'the robot body NAME' or 'obstacle ID' for a proximity geometry of the scene."""
+    plant = scene.plant
+    body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
+    if body.index() == plant.world_body().index():
+        name = inspector.GetName(geometry_id)  # obstacle_{index}_{id}_{shape}_{piece}, see Scene
+        parts = name.split("_")
+        if len(parts) >= 5 and parts[0] == "obstacle":
+            return f"obstacle {'_'.join(parts[2:-2])!r}"
+        return f"world geometry {name!r}"
+    return f"the robot body {body.name()!r}"
+
+
+def _pairs_within(scene, q: np.ndarray, distance: float) -> list[tuple[float, str, str]]:
+    """(signed distance [m], owner A, owner B) of every pair of the scene's proximity geometries
+    closer than ``distance`` at arm q, with SceneGraph's filters (the scene's: neighbouring modules and
+    bodies on one frame are not pairs), nearest first."""
+    pc = scene.set_configuration(None, q)
+    query = scene.plant.get_geometry_query_input_port().Eval(pc)
+    inspector = query.inspector()
+    try:
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance=distance)
+    except RuntimeError:
+        return []
+    out = [(p.distance, _geometry_owner(scene, inspector, p.id_A), _geometry_owner(scene, inspector, p.id_B))
+           for p in pairs if p.distance < distance]
+    return sorted(out, key=lambda r: r[0])
+
+
+def _closest_pair(scene, q: np.ndarray) -> str:
+    """What comes closer than the scene's margin at arm q, e.g. "the robot body 'x' is 3.2 mm from
+    obstacle 'y' (margin 10.0 mm)"."""
+    margin = scene.options.margin
+    pairs = _pairs_within(scene, q, margin)
+    if not pairs:
+        return "the robot cannot be checked (a distance query failed)"
+    d, a, b = pairs[0]
+    if a.startswith("obstacle") or a.startswith("world"):
+        a, b = b, a
+    where = f"intersects {b} by {_mm(-d)}" if d < 0 else f"is {_mm(d)} from {b}"
+    return f"{a} {where} (margin {_mm(margin)})"
+
+
+def _closest_on_edge(scene, q_a: np.ndarray, q_b: np.ndarray) -> str:
+    """:func:`_closest_pair` at the nearest point of the straight motion q_a → q_b (sampled at the
+    scene's edge step)."""
+    n = max(2, int(np.ceil(np.linalg.norm(q_b - q_a) / scene.options.edge_step_size)) + 1)
+    for s in np.linspace(0.0, 1.0, n):
+        q = q_a + s * (q_b - q_a)
+        if not scene.collision_free(None, q):
+            return _closest_pair(scene, q)
+    return "between its check points"

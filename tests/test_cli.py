@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +21,7 @@ def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 def test_help_lists_the_commands():
     out = cli("--help")
     assert out.returncode == 0
-    for command in ("inspect", "robot", "evaluate", "validate", "solve", "bench", "report", "tune", "view"):
+    for command in ("inspect", "prepare", "robot", "evaluate", "validate", "solve", "bench", "report", "tune", "view"):
         assert command in out.stdout
 
 
@@ -73,3 +74,46 @@ def test_solve_writes_a_valid_solution_and_a_trace(tmp_path):
 def test_solve_rejects_unknown_optimizer(tmp_path):
     out = cli("solve", "--optimizer", "nope", "--budget", "1", "--out", str(tmp_path))
     assert out.returncode == 2 and "unknown optimizer 'nope'" in out.stderr
+
+
+def _example_with_a_mesh(tmp_path: Path) -> Path:
+    """The bundled example task plus a non-convex mesh obstacle out of the robot's reach: a square ring
+    subdivided to 8192 triangles, which CoACD takes about 2 s of CPU to decompose. The file lies at
+    ``<tmp_path>/<ID>.json``, so the mesh path is relative to tmp_path."""
+    import trimesh
+
+    from tests.test_meshes import _ring
+
+    d = json.loads(example_task_path().read_text())
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    mesh = trimesh.load(_ring(tmp_path / "ring.stl"))
+    for _ in range(4):
+        mesh = trimesh.Trimesh(*trimesh.remesh.subdivide(mesh.vertices, mesh.faces))
+    mesh.export(tmp_path / "ring.stl")
+    d["obstacles"].append({"ID": "ring", "name": None, "collision": [{
+        "type": "mesh", "parameters": {"file": "ring.stl", "scale": [0.5, 0.5, 0.5]},
+        "pose": [[1.0, 0.0, 0.0, 6.0], [0.0, 1.0, 0.0, 6.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]}]})
+    path = tmp_path / f"{d['header']['ID']}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(d))
+    return path
+
+
+def test_mesh_decomposition_is_not_charged_to_the_budget(tmp_path):
+    # A budget shorter than the decomposition: charged to it, the run would end with no evaluation.
+    task = _example_with_a_mesh(tmp_path / "task")
+    env = {**os.environ, "DRAKE_BPO_CACHE": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", str(task), "--optimizer", "random",
+                          "--budget", "1", "--seed", "1", "--out", str(tmp_path / "run")],
+                         capture_output=True, text=True, env=env)
+    assert "decomposing mesh ring.stl" in out.stderr, out.stderr
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "validator: valid" in out.stdout
+    # prepare fills the cache ahead of a run: a second cache is filled once, then found.
+    env2 = {**env, "DRAKE_BPO_CACHE": str(tmp_path / "cache2")}
+    first = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "prepare", str(task)],
+                           capture_output=True, text=True, env=env2)
+    again = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "prepare", str(task)],
+                           capture_output=True, text=True, env=env2)
+    assert first.returncode == 0 and "1 decomposed now" in first.stdout, first.stdout + first.stderr
+    assert again.returncode == 0 and "1 already cached" in again.stdout and "decomposing" not in again.stderr

@@ -227,3 +227,44 @@ def test_a_required_goal_order_is_kept_and_enforced():
     t[first], t[second] = t[second], t[first]  # claim the first two goals the other way round
     reasons = validate(task, _corrupt(sol, goal2time=t)).reasons
     assert any("order" in r for r in reasons), reasons
+
+
+def _with_cube(task_path, centre_W, size: float, tmp_path):
+    """The task file at ``task_path`` plus a cube of edge ``size`` [m] centred at ``centre_W``."""
+    import json
+
+    from drake_bpo.task import load_task
+
+    d = json.loads(task_path.read_text())
+    c = [float(v) for v in centre_W]
+    d["obstacles"].append({"ID": "intruder", "name": None, "collision": [{
+        "type": "box", "parameters": {"x": size, "y": size, "z": size},
+        "pose": [[1.0, 0.0, 0.0, c[0]], [0.0, 1.0, 0.0, c[1]], [0.0, 0.0, 1.0, c[2]], [0.0, 0.0, 0.0, 1.0]]}]})
+    path = tmp_path / "with_cube.json"
+    path.write_text(json.dumps(d))
+    return load_task(path)
+
+
+def test_the_validator_sees_an_obstacle_inside_the_pedestal(solved, tmp_path):
+    # The pedestal (module 105) is a 0.16 m box from z = 0 to 0.10 m in the base frame: a 6 cm cube at
+    # its centre lies wholly inside it and touches nothing else.
+    task, solver, result = solved
+    sol = result.to_solution(solver)
+    centre = result.X_WB @ np.array([0.0, 0.0, 0.05])
+    reasons = assert_rejected(_with_cube(example_task_path(), centre, 0.06, tmp_path), sol, "collision")
+    assert any("'intruder'" in r and "intersects" in r for r in reasons), reasons
+    # The solver agrees: its reach stage rejects the base.
+    assert TaskSolver(_with_cube(example_task_path(), centre, 0.06, tmp_path)).cheap_reject(result.X_WB)
+
+
+def test_the_validator_demands_the_margin(solved, tmp_path):
+    # A cube beside the pedestal, 6 mm from its side: inside the 1 cm margin but clear of contact.
+    task, solver, result = solved
+    sol = result.to_solution(solver)
+    gap, size = 0.006, 0.04
+    centre = result.X_WB @ np.array([0.08 + gap + size / 2, 0.0, 0.05])
+    near = _with_cube(example_task_path(), centre, size, tmp_path)
+    reasons = assert_rejected(near, sol, "collision")
+    assert any("is 6.0 mm from obstacle 'intruder' (margin 10.0 mm)" in r for r in reasons), reasons
+    assert validate(near, sol, margin=0.005).valid
+    assert validate(near, sol, margin=0.0).valid

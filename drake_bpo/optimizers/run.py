@@ -123,7 +123,11 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
     from drake_bpo.space import make_space
 
     optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
-    budget = Budget(budget_s)  # the budget covers building the scene too
+    if solver is None:  # decompose new mesh obstacles before the budget starts (see meshes.prepare)
+        from drake_bpo.meshes import prepare
+
+        prepare(task, say=None if quiet else say)
+    budget = Budget(budget_s)  # the budget covers building the scene (from the mesh cache) too
     if solver is None:
         solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order),
                             progress=False if quiet else None)
@@ -157,6 +161,11 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
         if close:
             close()
     return result, solver
+
+
+def say(line: str) -> None:
+    """A progress line on stderr, prefixed ``drake-bpo:`` (stdout is for the commands' results)."""
+    print(f"drake-bpo: {line}", file=sys.stderr, flush=True)
 
 
 def usage_problem(*, budget: float | None = None, failure_cost: float | None = None, seed: int | None = None,
