@@ -45,7 +45,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 # ---- robot --------------------------------------------------------------------------------------------
 def cmd_robot(args: argparse.Namespace) -> int:
-    from drake_bpo.robot import Robot, export_urdf, load_module_set, robot_spec
+    from drake_bpo.robot import Robot, export_urdf, limits_path, load_module_set, robot_spec
 
     ms = load_module_set(args.module_set) if args.module_set else None
     spec = robot_spec(args.modules, ms, source="--modules")
@@ -54,11 +54,11 @@ def cmd_robot(args: argparse.Namespace) -> int:
     if args.urdf:
         try:
             Path(args.urdf).parent.mkdir(parents=True, exist_ok=True)  # like view --html
-            export_urdf(spec, args.urdf)
+            export_urdf(spec, args.urdf, capsules=args.urdf_capsules)
         except OSError as e:
             print(f"drake-bpo robot: error: --urdf {args.urdf}: {e.strerror or e}", file=sys.stderr)
             return 1
-        print(f"wrote {args.urdf}", file=sys.stderr)
+        print(f"wrote {args.urdf} and its joint limits {limits_path(args.urdf)}", file=sys.stderr)
     return 0
 
 
@@ -180,7 +180,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--modules", nargs="+", default=None, metavar="ID",
                    help="module order (default: the study's 105 2 2 24 2 25 1 1 1 GEP2010IL)")
     s.add_argument("--module-set", type=Path, default=None, help="module-set JSON (default: bundled modrob-gen2)")
-    s.add_argument("--urdf", type=Path, default=None, help="write the robot as one self-contained URDF")
+    s.add_argument("--urdf", type=Path, default=None,
+                   help="write the robot as one self-contained URDF, and its joint limits (velocity, acceleration, "
+                        "effort) to FILE's name with .limits.yaml (robot.urdf: robot.limits.yaml)")
+    s.add_argument("--urdf-capsules", choices=("split", "drake"), default="split",
+                   help="split (default): each capsule as a cylinder and two spheres (plain URDF); drake: keep "
+                        "<drake:capsule>, which only Drake reads")
     s.set_defaults(func=cmd_robot)
 
     s = sub.add_parser("evaluate", help="the cost of one base pose: stage reached, cycle time, stage timings")

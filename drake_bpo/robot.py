@@ -11,6 +11,7 @@ Units: m, rad, rad/s, rad/s², N·m.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import xml.etree.ElementTree as ET
@@ -435,13 +436,87 @@ _RENAMED = {"link": {"visual": "name", "collision": "name", "material": "name"},
             "transmission": {"joint": "name", "actuator": "name"}}
 
 
-def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | None = None) -> str:
-    """One self-contained URDF of the assembled robot (plain URDF: no Drake-only frames), loadable by
-    MoveIt, pybullet or Pinocchio. Link names are ``m{i}_{module link}``; the TCP is link ``tcp``.
+#: what :func:`export_urdf` does with a capsule: "split" writes URDF's own geometry (a cylinder and a
+#: sphere at each end), "drake" keeps it as Drake's ``<drake:capsule>`` (read by Drake, dropped by others)
+CAPSULE_FORMS = ("split", "drake")
 
-    Welds become fixed joints; connector frames are folded into the fixed joints' origins. The
-    acceleration limit stays as the ``drake:acceleration`` attribute, which other tools ignore."""
-    ET.register_namespace("drake", "http://drake.mit.edu")
+DRAKE_NS = "http://drake.mit.edu"
+
+
+def _xml_comment(text: str) -> str:
+    """``<!-- text -->``, well-formed whatever ``text`` holds: XML forbids ``--`` inside a comment, so every
+    run of hyphens is spaced out (``--urdf`` becomes ``- -urdf``); the spaces around the text keep a ``-``
+    at either end of it off the delimiters."""
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return f"<!-- {text} -->"
+
+
+def _split_capsules(link: ET.Element, form: str) -> None:
+    """Replace each ``<capsule radius length>`` of the link's visuals and collisions (axis z of the
+    element's ``<origin>`` frame, ``length`` between the centres of its end caps) by URDF geometry: the
+    cylinder of that radius and length in the same frame and one sphere of that radius at each end, whose
+    union is exactly the capsule. The pieces are named ``{name}_cylinder``, ``{name}_sphere_plus_z`` and
+    ``{name}_sphere_minus_z``. With ``form="drake"`` the capsule stays, as ``<drake:capsule>``."""
+    for el in list(link):
+        if el.tag not in ("visual", "collision"):
+            continue
+        geometry = el.find("geometry")
+        capsule = geometry.find("capsule") if geometry is not None else None
+        if capsule is None:
+            continue
+        if form == "drake":
+            capsule.tag = f"{{{DRAKE_NS}}}capsule"
+            continue
+        radius, length = capsule.get("radius"), float(capsule.get("length"))
+        origin = el.find("origin")
+        X_LC = _frame_pose(origin) if origin is not None else RigidTransform()
+        pieces = [("cylinder", "cylinder", {"radius": radius, "length": capsule.get("length")}, None)] if length > 0 else []
+        pieces += [(f"sphere_{side}_z", "sphere", {"radius": radius}, X_LC @ RigidTransform([0.0, 0.0, s * length / 2]))
+                   for side, s in (("plus", 1.0), ("minus", -1.0))]
+        at = list(link).index(el)
+        link.remove(el)
+        for k, (suffix, tag, attrs, X) in enumerate(pieces):
+            piece = copy.deepcopy(el)
+            if el.get("name"):
+                piece.set("name", f"{el.get('name')}_{suffix}")
+            if X is not None:
+                piece_origin = piece.find("origin")
+                if piece_origin is None:
+                    piece_origin = ET.SubElement(piece, "origin")
+                piece_origin.attrib.clear()
+                piece_origin.attrib.update(_origin_attrs(X))
+            g = piece.find("geometry")
+            g.clear()
+            ET.SubElement(g, tag, attrs)
+            link.insert(at + k, piece)
+
+
+def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | None = None,
+                capsules: str = "split") -> str:
+    """One self-contained URDF of the assembled robot, as well-formed XML in plain URDF (no Drake-only
+    frames, only box, cylinder, sphere and mesh geometry), loadable by MoveIt, pybullet or Pinocchio.
+    Returns the URDF text; with ``path``, writes it there and the joint limits beside it
+    (:func:`export_limits` to :func:`limits_path`, ``robot.urdf`` → ``robot.limits.yaml``).
+
+    Link names are ``m{i}_{module link}`` (i: the module's index in the order); joints, visuals and
+    collisions likewise. Link ``base`` is the robot's base frame B (the first module's ``base``
+    connector), link ``tcp`` the TCP frame T. Welds become fixed joints; connector frames are folded into
+    the fixed joints' origins. Units: m, rad, kg, kg·m².
+
+    Args:
+        capsules: "split" (default): each capsule becomes a cylinder of its radius and length in the same
+            frame plus a sphere of its radius at each end of the axis (their union is the capsule, so
+            collision checks agree; Drake sees 3 geometries instead of 1). "drake": keep it as Drake's
+            ``<drake:capsule>``, for Drake-only use; other tools then drop those shapes.
+
+    The acceleration limits [rad/s²] stay where Drake's URDF parser reads them, the ``drake:acceleration``
+    attribute of each joint's ``<limit>`` (``/robot/joint/limit/@drake:acceleration``), which other tools
+    ignore; the limits file carries them (with velocity and effort) for every tool.
+    """
+    if capsules not in CAPSULE_FORMS:
+        raise ValueError(f"capsules must be one of {CAPSULE_FORMS}, but got {capsules!r}")
+    ET.register_namespace("drake", DRAKE_NS)
     robot = ET.Element("robot", {"name": name or f"{spec.module_set.name}_" + "_".join(spec.order)})
     frames: list[dict[str, tuple[str, RigidTransform]]] = []  # per module: frame name -> (link, X_LF)
     for i, m in enumerate(spec.modules):
@@ -456,6 +531,8 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
                     attr = _RENAMED[tag].get(sub.tag)
                     if attr and sub.get(attr):
                         sub.set(attr, pre + sub.get(attr))
+                if tag == "link":
+                    _split_capsules(el, capsules)
                 robot.append(el)
             elif tag == "frame":
                 fr[el.get("name")] = (pre + el.get("link"), _frame_pose(el))
@@ -481,7 +558,83 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
     ET.SubElement(j, "child", {"link": "tcp"})
     ET.SubElement(j, "origin", _origin_attrs(X_L_tcp))
     ET.indent(robot)
-    text = '<?xml version="1.0"?>\n<!-- Exported by drake_bpo (drake-bpo robot --urdf). -->\n' + ET.tostring(robot, encoding="unicode") + "\n"
+    note = (f"Exported by drake_bpo from module set {spec.module_set.name}, module order {' '.join(spec.order)}; "
+            + ("capsules split into a cylinder and two spheres" if capsules == "split" else "capsules as drake:capsule")
+            + "; acceleration limits [rad/s^2] as drake:acceleration and, with velocity and effort, in the limits file"
+            + (f" {limits_path(path).name}." if path is not None else " (drake_bpo.robot.export_limits)."))
+    text = '<?xml version="1.0"?>\n' + _xml_comment(note) + "\n" + ET.tostring(robot, encoding="unicode") + "\n"
+    if path is not None:
+        Path(path).write_text(text)
+        export_limits(spec, limits_path(path), urdf=Path(path).name)
+    return text
+
+
+# ---- the limits file (sidecar of an exported URDF) -----------------------------------------------------
+
+LIMITS_UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "effort": "N*m"}
+
+
+def limits_path(urdf_path: str | Path) -> Path:
+    """Where :func:`export_urdf` writes the limits of ``urdf_path``: ``robot.urdf`` → ``robot.limits.yaml``."""
+    return Path(urdf_path).with_suffix(".limits.yaml")
+
+
+def export_limits(spec: RobotSpec, path: str | Path | None = None, urdf: str | None = None) -> str:
+    """The arm's joint limits as plain YAML that any tool reads; returns the text, and writes it to ``path``.
+
+    ``joints`` lists every actuated joint in chain order (J1 first), named as in :func:`export_urdf`'s
+    URDF (``m{i}_{module joint}``), each with symmetric limits: ``velocity`` |q̇| [rad/s],
+    ``acceleration`` |q̈| [rad/s²], ``effort`` |τ| [N·m] (``.inf``: none). ``urdf`` names the URDF file
+    they belong to. Position limits stay in the URDF's ``<limit lower upper>``. Read it with
+    :func:`read_limits`."""
+    import yaml
+
+    robot = Robot(spec)
+    lim = robot.limits
+    joints = [{"name": f"m{robot.parts.instances.index(j.model_instance())}_{j.name()}",
+               "velocity": float(lim.v_max[k]), "acceleration": float(lim.a_max[k]), "effort": float(lim.tau_max[k])}
+              for k, j in enumerate(robot.parts.joints)]
+    data = {"robot": f"{spec.module_set.name}_" + "_".join(spec.order), "urdf": urdf,
+            "units": dict(LIMITS_UNITS), "joints": joints}
+    text = ("# Joint limits of a drake_bpo robot, joints in chain order (J1 first), symmetric:\n"
+            "# |joint velocity| <= velocity [rad/s], |joint acceleration| <= acceleration [rad/s^2],\n"
+            "# |joint torque| <= effort [N*m]. Position limits: the URDF's <limit lower upper> [rad].\n"
+            + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120))
     if path is not None:
         Path(path).write_text(text)
     return text
+
+
+def read_limits(path: str | Path) -> dict[str, dict[str, float]]:
+    """Read a limits file (:func:`export_limits`): joint name → ``{"velocity", "acceleration", "effort"}``
+    in rad/s, rad/s², N·m, in the file's (chain) order.
+
+    Raises:
+        RobotError: naming the file and the field (``joints[i].acceleration``) when it cannot be read, a
+            field is missing, a value is not a non-negative number, or a joint name repeats.
+    """
+    import yaml
+
+    try:
+        raw = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise RobotError(path, "", f"cannot read limits file: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        raise RobotError(path, "", f"malformed YAML: {e}") from None
+    joints = raw.get("joints") if isinstance(raw, dict) else None
+    if not isinstance(joints, list) or not joints:
+        raise RobotError(path, "joints", "expected a non-empty list of joints")
+    out: dict[str, dict[str, float]] = {}
+    for i, j in enumerate(joints):
+        if not isinstance(j, dict) or not isinstance(j.get("name"), str):
+            raise RobotError(path, f"joints[{i}].name", "expected a joint with a name")
+        if j["name"] in out:
+            raise RobotError(path, f"joints[{i}].name", f"joint {j['name']!r} is listed twice")
+        values = {}
+        for key in LIMITS_UNITS:
+            v = j.get(key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                raise RobotError(path, f"joints[{i}].{key}", f"expected a non-negative number [{LIMITS_UNITS[key]}], but got {v!r}")
+            values[key] = float(v)
+        out[j["name"]] = values
+    return out

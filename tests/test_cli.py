@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+import yaml
 
 from drake_bpo.generate import example_task_path
 from tests.conftest import BPO24, needs_bpo24
@@ -47,6 +49,13 @@ def test_robot_prints_and_exports(tmp_path):
     urdf = tmp_path / "robot.urdf"
     out = cli("robot", "--urdf", str(urdf))
     assert out.returncode == 0 and "reach" in out.stdout and urdf.is_file()
+    kinds = {child.tag for g in ET.parse(urdf).iter("geometry") for child in g}  # well-formed XML
+    assert kinds == {"box", "cylinder", "sphere"}
+    limits = yaml.safe_load((tmp_path / "robot.limits.yaml").read_text())
+    assert [j["acceleration"] for j in limits["joints"]] == [0.9, 0.9, 0.9, 1.0, 1.0, 1.0]
+    assert "robot.limits.yaml" in out.stderr
+    drake = cli("robot", "--urdf", str(tmp_path / "drake.urdf"), "--urdf-capsules", "drake")
+    assert drake.returncode == 0 and "<drake:capsule" in (tmp_path / "drake.urdf").read_text()
     bad = cli("robot", "--modules", "105", "1", "GEP2010IL")
     assert bad.returncode == 1 and "--modules[1]" in bad.stderr and "Traceback" not in bad.stderr
 
