@@ -278,9 +278,10 @@ class GoalIK:
     def check(self, X_WB: RigidTransform | None, q: np.ndarray) -> tuple[str, float]:
         """('', d) when q keeps the margin (d = smallest distance, m) and the static torque limits;
         else ('clearance', d) or ('static torque over limit', d)."""
-        d = self.scene.min_distance(X_WB, q, influence=self.options.margin + 0.05)
         # The checker's distances are less its padding; the margin is on the true distance.
         padding = max(self.scene.options.env_padding, self.scene.options.self_padding)
+        d = self.scene.min_distance(X_WB, q, influence=self.options.margin + 0.05,
+                                    exact_below=0.9 * self.options.margin - padding)
         if d + padding < 0.9 * self.options.margin:
             return "clearance", d
         if self.check_torque and not self.torque_ok(X_WB, q):

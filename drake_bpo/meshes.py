@@ -225,6 +225,18 @@ def decomposition_info(mesh_file: str | Path, scale: tuple[float, float, float] 
     }
 
 
+def load_mesh(mesh_file: str | Path, scale: tuple[float, float, float] = (1.0, 1.0, 1.0), *,
+              source: str | Path | None = None, field: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's own triangles, as the decomposition reads them: ((n, 3) vertices [m] in the mesh
+    frame with the scale applied, (m, 3) 0-based triangle indices, flipped back under a mirroring
+    scale). Raises :class:`InputError` like :func:`convex_pieces`."""
+    mesh_file = Path(mesh_file)
+    err = _Errors(mesh_file, source, field)
+    scale_t = _check_scale(scale, err)
+    _read_bytes(mesh_file, err)
+    return _load_mesh(mesh_file, err, scale_t)
+
+
 def load_piece(path: str | Path) -> ConvexPiece:
     """Read a piece written by :func:`convex_pieces` (only ``v`` and triangular ``f`` lines)."""
     path = Path(path)

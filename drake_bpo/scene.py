@@ -60,6 +60,11 @@ class SceneOptions:
         cull_margin: a scene with a base region leaves out the obstacles farther than this [m] from
             every point the robot's geometry can reach from it; distance queries up to this influence
             distance are exact (the solver's largest is 0.1 m).
+        exact_meshes: where the checker finds a configuration too close and a mesh obstacle's convex
+            piece may be why, :meth:`Scene.collision_free`, :meth:`Scene.edge_free` and
+            :meth:`Scene.min_distance` measure the mesh's real triangles instead
+            (:class:`drake_bpo.mesh_distance.MeshDistance`, same paddings); the pieces stick out
+            beyond the mesh by centimetres.
     """
 
     edge_step_size: float = 0.05
@@ -67,6 +72,7 @@ class SceneOptions:
     env_padding: float = 0.0
     self_padding: float = 0.0
     cull_margin: float = 0.5
+    exact_meshes: bool = False
 
 
 def _tiny_inertia() -> SpatialInertia:
@@ -93,6 +99,8 @@ class Scene:
     Attributes:
         obstacle_shapes: obstacle geometries of the task (mesh obstacles count their convex pieces).
         obstacles_kept: those the scene holds (the others are out of the robot's reach).
+        mesh_pieces: GeometryId of every convex piece the scene holds -> (obstacle index, shape index)
+            of the mesh shape it is a piece of (``task.obstacles[oi].shapes[si]``).
         robot_radius: bound [m] on the distance of any robot collision geometry from B's origin.
         context: the scene's diagram context, shared by everything that evaluates the plant one query
             at a time (these methods by default, the IK programs, the motion planner, SGD): each use
@@ -181,6 +189,7 @@ class Scene:
             where = "" if self.base_region is None else " (keeping those within the robot's reach of the base region)"
             self._say(f"building the scene: {len(shapes)} obstacle shapes{where} …")
         kept = 0
+        self.mesh_pieces = {}
         # A bar on a terminal only: in a log, its redraws would be noise between the two lines.
         bar = tqdm(shapes, desc="drake-bpo: obstacles", unit="shape", file=sys.stderr, mininterval=1.0,
                    leave=False, disable=not (self.progress and sys.stderr.isatty()))
@@ -189,7 +198,9 @@ class Scene:
                 if not self._within_reach(X_WG, geometry):
                     continue
                 name = f"obstacle_{oi}_{obstacle.id}_{si}_{pi}"
-                plant.RegisterCollisionGeometry(world, X_WG, geometry, name, _friction())
+                gid = plant.RegisterCollisionGeometry(world, X_WG, geometry, name, _friction())
+                if shape.kind == "mesh":
+                    self.mesh_pieces[gid] = (oi, si)
                 plant.RegisterVisualGeometry(world, X_WG, geometry, name, OBSTACLE_COLOR)
                 kept += 1
         bar.close()
@@ -283,23 +294,55 @@ class Scene:
         pc = self.set_configuration(X_WB, q, context)
         return self.robot.tcp_frame.CalcPoseInWorld(pc)
 
-    def collision_free(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        """True when the robot at (X_WB, q) is free of obstacles and of itself (checker paddings).
+    @cached_property
+    def mesh_distance(self):
+        """The exact distances to the mesh obstacles' triangles
+        (:class:`drake_bpo.mesh_distance.MeshDistance`), built on first use."""
+        from drake_bpo.mesh_distance import MeshDistance
+
+        return MeshDistance(self)
+
+    def _exact(self, exact: bool | None) -> bool:
+        """Whether a rejected configuration goes to the exact mesh check (``exact``, default
+        ``options.exact_meshes``): only when the scene holds mesh pieces."""
+        return bool(self.mesh_pieces) and (self.options.exact_meshes if exact is None else exact)
+
+    def collision_free(self, X_WB: RigidTransform | None, q: np.ndarray, exact: bool | None = None) -> bool:
+        """True when the robot at (X_WB, q) is free of obstacles and of itself (checker paddings);
+        with ``exact`` (default ``options.exact_meshes``) a rejection near a mesh obstacle is decided
+        on the mesh's triangles.
 
         FCL's GJK can fail on a nearly touching pair (e.g. two capsules 1e-13 m apart raise "The
         origin is outside of the polytope"); a configuration that cannot be checked counts as
         colliding, here and in :meth:`edge_free` and :meth:`min_distance`."""
         try:
-            return bool(self.checker.CheckConfigCollisionFree(self.full_q(X_WB, q)))
+            free = bool(self.checker.CheckConfigCollisionFree(self.full_q(X_WB, q)))
         except RuntimeError:
-            return False
+            free = False
+        if free or not self._exact(exact):
+            return free
+        return self.mesh_distance.free(X_WB, q, self.options.env_padding, self.options.self_padding)
 
-    def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False) -> bool:
+    def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False,
+                  exact: bool | None = None) -> bool:
         """True when the straight joint-space segment q_a → q_b is collision-free (checked every
         ``edge_step_size`` rad, after a pass at ``coarse_edge_step``).
 
         ``coarse=True`` runs only the coarse pass: False is then certain, True means "probably free"
-        (a screen for candidates that are fully checked later)."""
+        (a screen for candidates that are fully checked later). With ``exact`` (default
+        ``options.exact_meshes``) a rejected edge is checked again step by step, the steps the checker rejects on the mesh
+        obstacles' triangles."""
+        free = self._checker_edge_free(X_WB, q_a, q_b, coarse)
+        if free or not self._exact(exact):
+            return free
+        step = self.options.coarse_edge_step
+        step = step if coarse and step > self.options.edge_step_size else self.options.edge_step_size
+        return self.mesh_distance.edge_too_close(X_WB, q_a, q_b, step, self.options.env_padding,
+                                                 self.options.self_padding) is None
+
+    def _checker_edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray,
+                           coarse: bool) -> bool:
+        """:meth:`edge_free` by the collision checker alone."""
         checker, a, b = self.checker, self.full_q(X_WB, q_a), self.full_q(X_WB, q_b)
         step = self.options.coarse_edge_step
         try:
@@ -316,10 +359,13 @@ class Scene:
             return False
 
     def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
-                     which: str = "all") -> float:
+                     which: str = "all", exact_below: float | None = None) -> float:
         """Smallest signed distance [m] (less the checker's padding) over the non-filtered pairs,
         capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot);
-        −inf when the distance query fails (see :meth:`collision_free`).
+        −inf when the distance query fails (see :meth:`collision_free`). With
+        ``options.exact_meshes`` a mesh obstacle is measured on its triangles when the checker's
+        distance is below ``exact_below`` [m] (default ``influence``): a caller that only compares
+        the distance with a threshold passes it and skips the exact query where it cannot matter.
 
         Raises:
             ValueError: when ``influence`` exceeds ``cull_margin`` on a scene that left obstacles out
@@ -338,7 +384,20 @@ class Scene:
         if which != "all":
             wanted = RobotCollisionType.kEnvironmentCollision if which == "env" else RobotCollisionType.kSelfCollision
             d = d[[t == wanted for t in clearance.collision_types()]] if d.size else d
-        return float(d.min()) if d.size else influence
+        d_min = float(d.min()) if d.size else influence
+        if d_min >= (influence if exact_below is None else exact_below) or not self._exact(None) or which == "self":
+            return d_min
+        return self._exact_min_distance(X_WB, q, influence, which)
+
+    def _exact_min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float, which: str) -> float:
+        """:meth:`min_distance` with the mesh obstacles' triangles instead of their pieces."""
+        env, own = self.options.env_padding, self.options.self_padding
+        try:
+            pairs = self.mesh_distance.pairs(X_WB, q, influence + max(env, own))
+        except RuntimeError:
+            return -math.inf
+        d = [p.distance - (own if p.kind == "self" else env) for p in pairs if which == "all" or p.kind != "self"]
+        return min([influence, *d])
 
     def gravity_torque(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> np.ndarray:
         """Static joint torques [N·m] needed to hold the arm still at q under the task's gravity."""

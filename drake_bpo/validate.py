@@ -12,7 +12,10 @@ scene with the robot welded at the solution's base pose and checks, sample by sa
   torques (inverse dynamics, incl. gravity) too when the task has a ``tau`` joint constraint;
 - q, dq and ddq agree with each other (trapezoidal finite differences at the time step, with a bound
   that follows from the acceleration limits), so a jump between samples cannot hide;
-- no collision at any sample, nor on the straight joint-space motion between consecutive samples;
+- no collision at any sample, nor on the straight joint-space motion between consecutive samples
+  (clearance at least ``margin``); where the checker finds a mesh obstacle's convex pieces too close,
+  the distance to the mesh's real triangles decides (``drake_bpo.mesh_distance``), and the reason
+  names the robot body, the obstacle and the time;
 - the reported cost equals the trajectory's duration (cost function ``cyc``).
 
 Units: m, rad, rad/s, rad/s², N·m, s.
@@ -62,8 +65,10 @@ def _first_index(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
-def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_reasons_per_check: int = 3) -> ValidationReport:
-    """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution."""
+def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_reasons_per_check: int = 3,
+             margin: float = 0.0) -> ValidationReport:
+    """Check ``solution`` against ``task`` (see the module doc); ``margin`` [m]: the clearance the
+    robot must keep from the obstacles and from itself. Never raises on a bad solution."""
     from drake_bpo.robot import robot_spec
     from drake_bpo.scene import Scene, SceneOptions
 
@@ -79,7 +84,8 @@ def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_rea
         rep.fail(f"robot: {e}")
         return rep
     # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
-    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0), fixed_base=X_WB)
+    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, env_padding=margin,
+                                           self_padding=margin), fixed_base=X_WB)
     lim = scene.limits
     t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
     n = scene.num_joints
@@ -106,7 +112,7 @@ def validate(task: Task, solution: Solution, *, edge_step: float = 0.01, max_rea
     _check_goals(rep, task, scene, solution, t, q, dq)
     if "tau" in task.joint_limits:
         _check_torque(rep, scene, t, q, dq, ddq)
-    _check_collisions(rep, scene, t, q, max_reasons_per_check)
+    _check_collisions(rep, scene, t, q, max_reasons_per_check, margin)
     duration = float(t[-1] - t[0])
     if solution.cost_function == "cyc" and abs(solution.cost - duration) > max(1e-6, 1e-6 * duration):
         rep.fail(f"cost: reported cost {solution.cost:.4f} s differs from the trajectory's duration {duration:.4f} s")
@@ -205,20 +211,46 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
             return
 
 
-def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
+def _check_collisions(rep, scene, t, q, max_reasons: int, margin: float = 0.0) -> None:
+    """The checker (paddings = ``margin`` [m]) at every sample and along every edge; near a mesh
+    obstacle the exact distance to its triangles decides what the checker rejects."""
     try:
-        free = scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q])
+        free = list(scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q]))
     except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
-        free = [scene.collision_free(None, qk) for qk in q]
-    bad = [k for k, f in enumerate(free) if not f]
-    for k in bad[:max_reasons]:
-        rep.fail(f"collision: the robot collides (or cannot be checked) at t = {t[k]:.3f} s")
+        free = [scene.collision_free(None, qk, exact=False) for qk in q]
+    exact = scene.mesh_distance if scene.mesh_pieces else None
+    bad = []
+    for k in (k for k, f in enumerate(free) if not f):
+        hit = _exact_hit(exact, q[k], margin)
+        if hit is False:
+            free[k] = True
+        elif len(bad) < max_reasons:
+            bad.append(k)
+            what = "the robot collides (or cannot be checked)" if hit is None else hit.describe()
+            rep.fail(f"collision: {what} at t = {t[k]:.3f} s")
     edges = 0
     for k in range(len(q) - 1):
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
-        if not scene.edge_free(None, q[k], q[k + 1]):
-            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s collides")
+        if scene.edge_free(None, q[k], q[k + 1], exact=False):
+            continue
+        found = exact.edge_too_close(None, q[k], q[k + 1], scene.options.edge_step_size, margin) if exact else (0.0, None)
+        if found is not None:
+            s, hit = found
+            what = "" if hit is None else f": {hit.describe()} at t = {t[k] + s * (t[k + 1] - t[k]):.3f} s"
+            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s collides{what}")
             break
     rep.checked["edges"] = edges
+
+
+def _exact_hit(exact, q, margin: float):
+    """What the exact mesh check says of a configuration the checker rejected: False (free after all),
+    the offending pair, or None (no exact check, or it failed)."""
+    if exact is None:
+        return None
+    try:
+        hit = exact.too_close(None, q, margin)
+    except RuntimeError:
+        return None
+    return False if hit is None else hit
