@@ -283,7 +283,7 @@ class GoalIK:
         """('', d) when q keeps the scene's margin and the static torque limits, else ('clearance', d)
         or ('static torque over limit', d); d [m] is the smallest distance less the margin (the
         checker's), so the margin holds exactly when d >= 0."""
-        d = self.scene.min_distance(X_WB, q, influence=0.05)
+        d = self.scene.min_distance(X_WB, q, influence=0.05, exact_below=0.0)
         if d < 0:
             return "clearance", d
         if self.check_torque and not self.torque_ok(X_WB, q):

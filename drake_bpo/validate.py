@@ -15,6 +15,9 @@ scene with the robot held at the solution's base pose and checks, sample by samp
 - the clearance ``margin`` (1 cm by default; 0 checks contact only) at every sample and on the straight
   joint-space motion between consecutive samples (every ``edge_step`` rad), between every robot body and
   every obstacle — the pedestal included — and between robot bodies that are not neighbouring modules;
+  where the checker finds a mesh obstacle's convex pieces too close, the distance to the mesh's real
+  triangles decides (``drake_bpo.mesh_distance``); the reason names the robot body, the obstacle or
+  other body, the distance and the time;
 - the reported cost equals the trajectory's duration (cost function ``cyc``).
 
 Units: m, rad, rad/s, rad/s², N·m, s.
@@ -221,78 +224,52 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
 
 
 def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
+    """The checker (paddings = the scene's margin [m]) at every sample and along every edge; what it
+    rejects is measured pair by pair (:class:`drake_bpo.mesh_distance.MeshDistance`), which names the
+    pair and, near a mesh obstacle, decides on the mesh's real triangles."""
     try:
-        free = scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q])
+        free = list(scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q]))
     except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
-        free = [scene.collision_free(None, qk) for qk in q]
-    bad = [k for k, f in enumerate(free) if not f]
-    for k in bad[:max_reasons]:
-        rep.fail(f"collision: {_closest_pair(scene, q[k])} at t = {t[k]:.3f} s")
+        free = [scene.collision_free(None, qk, exact=False) for qk in q]
+    margin = scene.options.margin
+    shown = 0
+    for k in (k for k, f in enumerate(free) if not f):
+        hit = _hit(scene.mesh_distance, None, q[k], margin)
+        if hit is None and scene.mesh_pieces:  # the pieces were too close, the real triangles are not
+            free[k] = True
+            continue
+        if shown < max_reasons:
+            shown += 1
+            rep.fail(f"collision: {_describe(hit, margin)} at t = {t[k]:.3f} s")
     edges = 0
     for k in range(len(q) - 1):
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
-        if not scene.edge_free(None, q[k], q[k + 1]):
-            rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s comes closer than "
-                     f"{_mm(scene.options.margin)} ({_closest_on_edge(scene, q[k], q[k + 1])})")
-            break
+        if scene.edge_free(None, q[k], q[k + 1], exact=False):
+            continue
+        found = scene.mesh_distance.edge_too_close(None, q[k], q[k + 1], scene.options.edge_step_size, margin)
+        if found is None and scene.mesh_pieces:  # near a mesh: free on the real triangles
+            continue
+        s, hit = found if found is not None else (0.5, "too close between the check points")
+        hit = "a distance query failed" if hit is None else hit
+        rep.fail(f"collision: the motion between t = {t[k]:.3f} and {t[k + 1]:.3f} s comes too close: "
+                 f"{_describe(hit, margin)} at t = {t[k] + s * (t[k + 1] - t[k]):.3f} s")
+        break
     rep.checked["edges"] = edges
 
 
-def _mm(d: float) -> str:
-    return f"{d * 1000:.1f} mm"
-
-
-def _geometry_owner(scene, inspector, geometry_id) -> str:
-    """'the robot body NAME' or 'obstacle ID' for a proximity geometry of the scene."""
-    plant = scene.plant
-    body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
-    if body.index() == plant.world_body().index():
-        name = inspector.GetName(geometry_id)  # obstacle_{index}_{id}_{shape}_{piece}, see Scene
-        parts = name.split("_")
-        if len(parts) >= 5 and parts[0] == "obstacle":
-            return f"obstacle {'_'.join(parts[2:-2])!r}"
-        return f"world geometry {name!r}"
-    return f"the robot body {body.name()!r}"
-
-
-def _pairs_within(scene, q: np.ndarray, distance: float) -> list[tuple[float, str, str]]:
-    """(signed distance [m], owner A, owner B) of every pair of the scene's proximity geometries
-    closer than ``distance`` at arm q, with SceneGraph's filters (the scene's: neighbouring modules and
-    bodies on one frame are not pairs), nearest first."""
-    pc = scene.set_configuration(None, q)
-    query = scene.plant.get_geometry_query_input_port().Eval(pc)
-    inspector = query.inspector()
+def _hit(exact, X_WB, q, margin: float):
+    """The closest pair that breaks the margin at q (:meth:`MeshDistance.too_close`), None when none
+    does, or the string "a distance query failed"."""
     try:
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance=distance)
+        return exact.too_close(X_WB, q, margin)
     except RuntimeError:
-        return []
-    out = [(p.distance, _geometry_owner(scene, inspector, p.id_A), _geometry_owner(scene, inspector, p.id_B))
-           for p in pairs if p.distance < distance]
-    return sorted(out, key=lambda r: r[0])
+        return "a distance query failed"
 
 
-def _closest_pair(scene, q: np.ndarray) -> str:
-    """What comes closer than the scene's margin at arm q, e.g. "the robot body 'x' is 3.2 mm from
-    obstacle 'y' (margin 10.0 mm)"."""
-    margin = scene.options.margin
-    pairs = _pairs_within(scene, q, margin)
-    if not pairs:
-        return "the robot cannot be checked (a distance query failed)"
-    d, a, b = pairs[0]
-    if a.startswith("obstacle") or a.startswith("world"):
-        a, b = b, a
-    where = f"intersects {b} by {_mm(-d)}" if d < 0 else f"is {_mm(d)} from {b}"
-    return f"{a} {where} (margin {_mm(margin)})"
-
-
-def _closest_on_edge(scene, q_a: np.ndarray, q_b: np.ndarray) -> str:
-    """:func:`_closest_pair` at the nearest point of the straight motion q_a → q_b (sampled at the
-    scene's edge step)."""
-    n = max(2, int(np.ceil(np.linalg.norm(q_b - q_a) / scene.options.edge_step_size)) + 1)
-    for s in np.linspace(0.0, 1.0, n):
-        q = q_a + s * (q_b - q_a)
-        if not scene.collision_free(None, q):
-            return _closest_pair(scene, q)
-    return "between its check points"
+def _describe(hit, margin: float) -> str:
+    """A reason's words for a pair (or a string) that breaks the margin [m]."""
+    if hit is None or isinstance(hit, str):
+        return f"the robot cannot be checked ({hit or 'no pair found within the margin'})"
+    return f"{hit.describe()} (margin {margin * 1e3:.1f} mm)"

@@ -252,7 +252,7 @@ def test_the_validator_sees_an_obstacle_inside_the_pedestal(solved, tmp_path):
     sol = result.to_solution(solver)
     centre = result.X_WB @ np.array([0.0, 0.0, 0.05])
     reasons = assert_rejected(_with_cube(example_task_path(), centre, 0.06, tmp_path), sol, "collision")
-    assert any("'intruder'" in r and "intersects" in r for r in reasons), reasons
+    assert any("'intruder'" in r and "penetrates" in r and "105_" in r for r in reasons), reasons
     # The solver agrees: its reach stage rejects the base.
     assert TaskSolver(_with_cube(example_task_path(), centre, 0.06, tmp_path)).cheap_reject(result.X_WB)
 
