@@ -46,3 +46,17 @@ def test_bench_optimizers_counts_evaluations_to_the_first_success(tmp_path):
     expected = flags.index(True) + 1 if True in flags else math.inf
     assert n == expected
     assert summary["median_first_success_evals"].iloc[0] == n
+
+
+def test_bench_verdicts_reads_solutions_and_finds_their_tasks(tmp_path):
+    from bench_verdicts import solution_files, task_file_for, verdicts
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", "--optimizer", "random", "--budget", "2",
+                           "--seed", "3", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    files = solution_files([str(tmp_path)])
+    assert files == [out / "solution.json"]
+    (row,) = verdicts(files)
+    assert task_file_for(row["task"]) == example_task_path()
+    assert row["valid"] is True and row["valid_contact"] is True, row
