@@ -84,8 +84,12 @@ class MotionOptions:
         two_via_keep: how many one-sided via candidates the two-via search keeps from each end.
         shifted: when via repairs fail, try the 2π-shifted versions in J1–J3 of the best tour's nodes.
         smooth: optimize the via paths of the chosen tour with KTO.
-        time_limit: CPU seconds for the whole motion stage of one base pose (a safety net: the counts
-            above bound the work first, so that the result does not depend on the machine's speed).
+        time_limit: CPU seconds for the whole motion stage of one base pose, or None (the default):
+            no limit of its own, only the evaluation's ``timeout`` and an optimizer's deadline. The
+            counts above bound the work; a limit that binds makes the result depend on the machine's
+            speed (at 2 s, the default until 2026-12-16, the same base of hard 7 cost 20.14 s, 18.73 s
+            or failed, as the limit cut through its via repairs; measured: motion searches that fail
+            end by the counts after 2.3-4.7 s of CPU).
     """
 
     max_repairs: int = 12
@@ -102,7 +106,7 @@ class MotionOptions:
     two_via_keep: int = 12
     shifted: bool = True
     smooth: bool = True
-    time_limit: float = 2.0
+    time_limit: float | None = None
 
 
 @dataclass
@@ -514,7 +518,7 @@ class MotionPlanner:
             free_order: choose the order of the goals too; otherwise they are visited in task order.
         """
         opt = self.options
-        stop = time.process_time() + opt.time_limit
+        stop = time.process_time() + opt.time_limit if opt.time_limit is not None else math.inf
         if deadline is not None:
             stop = min(stop, deadline)
         n = len(solutions)

@@ -16,9 +16,10 @@ prints the figures of the issue "the cost of a base pose is a function of the ba
 ``quality``       ``drake-bpo bench`` of random and sgd (``--budget`` s CPU, seed 1, space xyz) on both
                   sets with the code before (``--python``) and after, in file order, and after in free
                   order on hard; mean best cycle time per set and the free-order gain.
-``reproduce``     every ``solution.json`` of the ``quality`` runs of this code, evaluated again in a fresh
-                  ``drake-bpo evaluate --base-of`` process: the share whose cost it reproduces to 1e-6 s,
-                  and the validator's verdicts (from the runs' records).
+``reproduce``     every ``solution.json`` of the ``quality`` runs of this code (or of the bench results
+                  folder ``--runs``), evaluated again in a fresh ``drake-bpo evaluate --base-of`` process:
+                  the share whose cost it reproduces to 1e-6 s, and the validator's verdicts (from the
+                  runs' records).
 
     python studies/bench_cost.py spread complete scaling
     python studies/bench_cost.py spread --python ../old/.venv/bin/python      # the old code, same bases
@@ -206,11 +207,17 @@ def part_quality(args) -> list[dict]:
 def part_reproduce(args) -> list[dict]:
     import pandas as pd
 
-    q = Path(args.out) / "quality.csv"
-    if not q.is_file():
-        raise SystemExit(f"{q} is missing: run the quality part first")
-    runs = pd.read_csv(q)
-    runs = runs[(runs["code"] == "after") & runs["success"].astype(bool)]
+    if args.runs is not None:  # any results folder of drake-bpo bench
+        from drake_bpo.study.runner import load_runs
+
+        runs = load_runs(args.runs)
+        runs = runs[runs["success"].astype(bool)].assign(folder=str(args.runs), set=runs["task_set"])
+    else:
+        q = Path(args.out) / "quality.csv"
+        if not q.is_file():
+            raise SystemExit(f"{q} is missing: run the quality part first (or give --runs)")
+        runs = pd.read_csv(q)
+        runs = runs[(runs["code"] == "after") & runs["success"].astype(bool)]
     rows = []
     for rec in runs.to_dict("records"):
         sol = Path(rec["folder"]) / "runs" / rec["run_id"] / "solution.json"
@@ -282,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="quality: bench workers (default 2)")
     ap.add_argument("--complete-tasks", type=int, default=5, help="complete: tasks per set (default 5)")
     ap.add_argument("--scaling-tasks", type=int, default=3, help="scaling: generated tasks per goal count")
+    ap.add_argument("--runs", type=Path, default=None,
+                    help="reproduce: the solutions of this bench results folder instead of the quality runs'")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench_cost")
     args = ap.parse_args(argv)
     if not TUNING.is_dir():
