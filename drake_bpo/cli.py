@@ -259,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="optimize the base pose of a task (default: the bundled example)")
     s.add_argument("task", type=Path, nargs="?", default=None, help="CoBRA task JSON (default: bundled example)")
-    s.add_argument("--optimizer", default="random", help="dummy, random, ga, bo or sgd (default random)")
+    s.add_argument("--optimizer", default="random",
+                   help="dummy, random, ga, bo, sgd, tpe or cmaes (default random)")
     s.add_argument("--space", default="xyz", choices=["xyz", "xyz_rotvec"], help="parameter space (default xyz)")
     s.add_argument("--budget", type=float, default=30.0, help="CPU-time budget [s] (default 30)")
     s.add_argument("--seed", type=int, default=1, help="seed (default 1)")
@@ -275,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("bench", help="run a grid task x optimizer x space x seed, resumable, locally or on Ray")
     s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB", help="task files, folders or globs")
-    s.add_argument("--optimizers", nargs="+", default=["dummy", "random", "ga", "bo", "sgd"], metavar="NAME")
+    s.add_argument("--optimizers", nargs="+", default=["dummy", "random", "ga", "bo", "sgd"], metavar="NAME",
+                   help="dummy, random, ga, bo, sgd, tpe, cmaes (default: the study's five, dummy to sgd)")
     s.add_argument("--spaces", nargs="+", default=["xyz", "xyz_rotvec"], choices=["xyz", "xyz_rotvec"])
     s.add_argument("--seeds", default="1-5", help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
     s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per run [s] (default 60)")
@@ -307,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")
-    s.add_argument("--optimizer", required=True, choices=["ga", "bo", "sgd"])
+    s.add_argument("--optimizer", required=True, choices=["ga", "bo", "sgd", "tpe", "cmaes"])
     s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB")
     s.add_argument("--trials", type=int, default=20)
     s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per task and trial [s]")

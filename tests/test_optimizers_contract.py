@@ -1,6 +1,6 @@
 """The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of a
 real task, with a cheap analytic objective standing in for the task solver (optimizers that need the
-solver itself are left to the real-scene tests); then what is specific to the GA and to BO."""
+solver itself are left to the real-scene tests); then what is specific to the GA, BO, TPE and CMA-ES."""
 
 from __future__ import annotations
 
@@ -186,6 +186,10 @@ INVALID = {
     "sgd": [("lr", 0), ("beta1", 1.0), ("beta2", -0.1), ("damping", 0), ("max_ik_step", 0), ("local_ik_iter", 0),
             ("start_tries", 0), ("extra_postures", -1), ("screen_collisions", "no"), ("descents_per_ask", 0),
             ("offer_postures", True)],
+    "tpe": [("n_startup_trials", -1), ("n_startup_trials", 2.5), ("n_startup_trials", True), ("multivariate", "yes"),
+            ("multivariate", 1)],
+    "cmaes": [("sigma0", 0), ("sigma0", 1.5), ("sigma0", math.nan), ("sigma0", True), ("population_size", 3),
+              ("population_size", -1), ("population_size", 7.5), ("inc_popsize", 0)],
 }
 
 
@@ -401,6 +405,156 @@ def test_bo_batch_strategy_fits_once_per_batch():
     # batches of 2: no model before the 3 initial points are told; then one fit per completed batch
     a, b = models[3], models[5]
     assert models == [None, None, None, a, a, b, b] and a is not None and a != b
+
+
+# ---- TPE --------------------------------------------------------------------------------------------------
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+def test_tpe_starts_with_optunas_random_sampling(space_name, spaces):
+    import optuna
+    from optuna.distributions import FloatDistribution
+
+    from drake_bpo.optimizers.tpe import COORDINATES
+
+    space = spaces[space_name]
+    asked, _ = run_once("tpe", space, 4, 60)
+    seed = make_optimizer("tpe", space, 4).sampler_seed
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed))
+    dists = {name: FloatDistribution(float(lo), float(hi)) for name, lo, hi in zip(COORDINATES, space.lower, space.upper)}
+    expected = []
+    for _ in range(11):
+        trial = study.ask(dists)
+        expected.append([trial.params[k] for k in dists])
+        study.tell(trial, 0.0)
+    # the n_startup_trials (10) first are the random sampler's; the next is the Parzen estimators'
+    assert np.array_equal(np.array(asked[:10]), np.array(expected[:10]))
+    assert not np.allclose(asked[10], expected[10])
+
+
+@needs_bpo24
+@pytest.mark.parametrize("space_name", SPACES)
+def test_tpe_concentrates_after_the_startup_trials(space_name, spaces):
+    # pooled over 8 seeds: a single run may find no success among its 10 random startup trials (p ~ 0.5),
+    # and then TPE has nothing to concentrate on (last run: 0.05 of the startup trials succeeded, 0.6-0.7
+    # of trials 30-59; median distance to the optimum 1.2 m, then 0.3-0.4 m)
+    space = spaces[space_name]
+    d = np.array([np.linalg.norm(sequence(run_once("tpe", space, seed, 60)[1])[:, :3] - OPTIMUM, axis=1)
+                  for seed in range(1, 9)])
+    startup, model = d[:, :10], d[:, 30:]
+    assert np.median(model) < 0.5 * np.median(startup)
+    assert np.mean(model < RADIUS) > 0.4 and np.mean(model < RADIUS) > 4 * np.mean(startup < RADIUS)
+
+
+def test_tpe_is_quiet_and_leaves_optunas_logging_as_it_was():
+    import logging
+    import warnings
+
+    import optuna
+
+    class Records(logging.Handler):
+        def __init__(self):
+            super().__init__(logging.DEBUG)
+            self.records = []
+
+        def emit(self, record):
+            self.records.append(record)
+
+    handler = Records()
+    root = logging.getLogger("optuna")  # Optuna's own root logger (it does not propagate)
+    root.addHandler(handler)
+    before = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(optuna.logging.INFO)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            drive_n(make_optimizer("tpe", box(1.0), 0, n_startup_trials=3), box(1.0), 6)
+            ours = list(handler.records)
+            optuna.create_study()  # Optuna's INFO outside our calls is kept
+        assert optuna.logging.get_verbosity() == optuna.logging.INFO
+    finally:
+        optuna.logging.set_verbosity(before)
+        root.removeHandler(handler)
+    assert not [r for r in ours if r.levelno < logging.WARNING]
+    assert [r for r in handler.records[len(ours):] if r.levelno == logging.INFO]
+    assert not [w for w in caught if issubclass(w.category, optuna.exceptions.ExperimentalWarning)]
+
+
+# ---- CMA-ES -----------------------------------------------------------------------------------------------
+def drive_n(opt, space: Space, n: int, objective=None, each=None) -> list[np.ndarray]:
+    """n ask/tell rounds; the asked vectors; ``each(opt)`` before every ask."""
+    objective = objective or CheapObjective()
+    asked = []
+    for _ in range(n):
+        if each:
+            each(opt)
+        x = opt.ask()
+        asked.append(x)
+        opt.tell(x, objective.cost(space, x))
+    return asked
+
+
+def test_cmaes_tells_whole_generations():
+    space = box(1.0)
+    opt = make_optimizer("cmaes", space, 0)
+    assert opt.cma.population_size == 7  # the library's 4 + floor(3 ln 3)
+    generations = []
+    drive_n(opt, space, 21, each=lambda o: generations.append(o.cma.generation))
+    assert generations == [0] * 7 + [1] * 7 + [2] * 7 and opt.cma.generation == 3
+    x = opt.ask()
+    assert np.array_equal(opt.ask(), x)  # the same member until it is told
+    with pytest.raises(ValueError, match="asked vector"):
+        opt.tell(x + 0.001, 20.0)
+
+
+def test_cmaes_restarts_with_a_doubled_population_after_converging():
+    space = box(2.0)  # the bowl's minimum (1, 1, 1) inside
+    opt = make_optimizer("cmaes", space, 1)
+    runs: list[tuple[int, np.ndarray]] = []  # (population, mean) of each run, as it ends
+
+    def watch(o):
+        if not runs or o.restarts > len(runs) - 1:
+            runs.append((o.cma.population_size, None))
+        runs[-1] = (o.cma.population_size, o.cma.mean.copy())
+
+    asked = np.array(drive_n(opt, space, 6000, objective=_Quadratic(), each=watch))
+    assert opt.restarts >= 2
+    assert [pop for pop, _ in runs[:3]] == [7, 14, 28]
+    assert np.allclose(runs[0][1], 1.0, atol=1e-4)  # the first run converged to the minimum before it
+    assert np.all(asked >= -2.0) and np.all(asked <= 2.0)
+
+
+def test_cmaes_restarts_a_run_that_only_fails():
+    space = Space("xyz", np.full(3, 5.0), np.full(3, 6.0), RigidTransform())  # far beyond RADIUS of OPTIMUM
+    opt = make_optimizer("cmaes", space, 2)
+    means = []
+    drive_n(opt, space, 7 * 30, each=lambda o: means.append((o.restarts, o.cma.mean.copy())))
+    # flat costs for 10 + ceil(30 n / population) = 23 generations: should_stop, a new run elsewhere
+    assert opt.restarts == 1 and opt.cma.population_size == 14
+    first = [m for r, m in means if r == 0]
+    assert len(first) == 7 * 24 and not np.allclose(means[-1][1], first[-1])
+
+
+def test_cmaes_stays_inside_tiny_bounds_by_resampling():
+    space = box(0.01, 6)
+    opt = make_optimizer("cmaes", space, 3, sigma0=1.0, population_size=12, inc_popsize=1)
+    asked = np.array(drive_n(opt, space, 600))
+    assert np.all(asked >= -0.01) and np.all(asked <= 0.01)
+    # sigma0 = the whole width: many draws fall outside and are drawn again, so few sit on a bound
+    assert np.mean(np.abs(asked) == 0.01) < 0.05
+
+
+@pytest.mark.parametrize("name", ["tpe", "cmaes"])
+def test_fixed_coordinates_stay_fixed(name):
+    space = Space("xyz", np.array([-1.0, 0.5, -1.0]), np.array([1.0, 0.5, 1.0]), RigidTransform())
+    opt = make_optimizer(name, space, 0)
+    asked = np.array(drive_n(opt, space, 40))
+    assert np.all(asked[:, 1] == 0.5) and len({tuple(x) for x in asked[:, [0, 2]]}) == 40
+    point = Space("xyz", np.ones(3), np.ones(3), RigidTransform())
+    opt = make_optimizer(name, point, 0)
+    res = run(opt, CheapObjective(), Budget(10.0))
+    assert res.stopped == "done" and len(res.trace) == 1 and np.array_equal(res.best_params, np.ones(3))
+    with pytest.raises(RuntimeError, match="done"):
+        opt.ask()
 
 
 @pytest.mark.parametrize("name,key,value", [(n, k, v) for n, cases in INVALID.items() for k, v in cases[:3]]

@@ -35,15 +35,15 @@ def _write_run(root: Path, rec: dict, trace: pd.DataFrame | None) -> None:
         trace.to_csv(d / "trace.csv", index=False)
 
 
-def make_results(root: Path) -> Path:
-    """72 ok runs (2 sets × 2 spaces × 3 optimizers × 3 tasks × 2 seeds) and one crashed run. Random
-    fails on seed 2 of the hard set; costs: task base + optimizer offset + small noise, improving over
-    CPU time."""
+def make_results(root: Path, opts: dict[str, float] = OPTS) -> Path:
+    """72 ok runs (2 sets × 2 spaces × 3 optimizers (``opts``: name → cost offset [s]) × 3 tasks × 2 seeds)
+    and one crashed run. Random fails on seed 2 of the hard set; costs: task base + optimizer offset +
+    small noise, improving over CPU time."""
     rng = np.random.default_rng(42)
     index = []
     for set_, fail in SETS.items():
         for space in SPACES:
-            for opt, off in OPTS.items():
+            for opt, off in opts.items():
                 for t in TASKS:
                     for seed in SEEDS:
                         run_id = f"{set_}-{t}-{opt}-{space}-{seed}"
@@ -249,6 +249,23 @@ def test_unreadable_record_is_listed_not_fatal(tmp_path):
     assert runs.set_index("run_id").loc["broken", "status"] == "unreadable"
     w = report.write_report(root, tmp_path / "out", n_boot=100)
     assert "broken" in w["report.md"].read_text()
+
+
+def test_tpe_and_cmaes_appear_beside_the_studys_optimizers(tmp_path):
+    # the study published no numbers for them: their rows and curves are ours alone
+    root = make_results(tmp_path / "res", {"cmaes": 0.5, "random": 3.0, "tpe": 1.0, "ga": 0.0})
+    w = report.write_report(root, tmp_path / "r", paper_dir=PAPER if PAPER.is_dir() else None, n_boot=100)
+    t1 = pd.read_csv(w["table1.csv"])
+    for (set_, space), cell in t1.groupby(["set", "space"], sort=False):
+        assert list(cell.optimizer) == ["random", "ga", "tpe", "cmaes"], (set_, space)
+    assert set(pd.read_csv(w["curves.csv"]).optimizer) == {"random", "ga", "tpe", "cmaes"}
+    assert {"tpe", "cmaes"} <= set(pd.read_csv(w["wilcoxon.csv"]).a) | set(pd.read_csv(w["wilcoxon.csv"]).b)
+    assert "| set | space | budget [s] | random | ga | tpe | cmaes |" in w["table1.md"].read_text()
+    colors = report._colors(report.OPTIMIZER_ORDER)
+    assert len({tuple(c) for c in colors.values()}) == len(report.OPTIMIZER_ORDER) == 7
+    if PAPER.is_dir():
+        pc = pd.read_csv(w["paper_comparison.csv"])
+        assert set(pc.optimizer) == {"random", "ga"}
 
 
 def test_report_cli_prints_paths_and_table(results, tmp_path, capsys):

@@ -87,6 +87,19 @@ def test_sgd_space_ranges_and_betas_below_one():
     assert edge["beta1"] == 0.0 and 0.0 < 1.0 - edge["beta2"] <= 1.0001e-5
 
 
+def test_tpe_and_cmaes_spaces():
+    seen = set()
+    for p in sampled("tpe", 200):
+        assert set(p) == {"n_startup_trials", "multivariate"}
+        assert 1 <= p["n_startup_trials"] <= 100 and isinstance(p["n_startup_trials"], int)
+        seen.add(p["multivariate"])
+    assert seen == {False, True}
+    for p in sampled("cmaes", 200):
+        assert set(p) == {"sigma0", "population_size"}
+        assert 0.02 <= p["sigma0"] <= 0.5
+        assert 4 <= p["population_size"] <= 64 and isinstance(p["population_size"], int)
+
+
 def test_unknown_optimizer_has_no_space():
     with pytest.raises(ValueError, match="tunable"):
         search_space("random", optuna.trial.FixedTrial({}))
@@ -101,7 +114,7 @@ def space_and_solver():
 
 
 @pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
-@pytest.mark.parametrize("optimizer", ["ga", "bo", "sgd"])
+@pytest.mark.parametrize("optimizer", ["ga", "bo", "sgd", "tpe", "cmaes"])
 def test_every_sampled_set_is_accepted_by_the_optimizer(optimizer, space_and_solver):
     from drake_bpo.optimizers.base import make_optimizer, optimizer_class
 
@@ -112,7 +125,8 @@ def test_every_sampled_set_is_accepted_by_the_optimizer(optimizer, space_and_sol
         opt = make_optimizer(optimizer, space, seed=i, solver=solver, **params)
         # and one ask/tell, where that is cheap: not an Adam descent (up to 10^6 IK steps at the upper
         # bounds), nor a constant-liar batch larger than BO's initial points (a GP fit per point)
-        cheap = optimizer == "ga" or (optimizer == "bo" and params.get("batch_size", 1) <= params["n_initial_points"])
+        cheap = optimizer in ("ga", "tpe", "cmaes") or (optimizer == "bo" and
+                                                         params.get("batch_size", 1) <= params["n_initial_points"])
         if cheap:
             x = space.clip(opt.ask())
             opt.tell(x, 20.0)

@@ -61,6 +61,23 @@ def check_int(name: str, value: Any, minimum: int) -> int:
     return int(value)
 
 
+def check_told(name: str, pending: np.ndarray | None, params: np.ndarray) -> None:
+    """For optimizers with one request outstanding at a time: ``tell()`` must report the vector the last
+    ``ask()`` returned (ValueError otherwise, or when nothing was asked)."""
+    if pending is None:
+        raise ValueError(f"{name}: tell() without an outstanding ask()")
+    if not np.array_equal(np.asarray(params, float), pending):
+        raise ValueError(f"{name}: tell() must report the asked vector {pending.tolist()}, "
+                         f"but got {np.asarray(params).tolist()}")
+
+
+def free_coordinates(space: Space) -> tuple[np.ndarray, np.ndarray]:
+    """(free, fixed): the mask of the coordinates whose bounds differ, and a vector holding the value of
+    every fixed one (its bound; the free entries are the lower bounds, to be overwritten)."""
+    lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)
+    return upper > lower, lower.copy()
+
+
 class Optimizer:
     """Base class of the base-pose optimizers (see the module doc for the contract)."""
 
@@ -99,6 +116,47 @@ class Optimizer:
         pass
 
 
+class OneAtATime(Optimizer):
+    """An optimizer with one request outstanding at a time, over the free coordinates of its space:
+    ``ask()`` returns the same vector until it is told, ``tell()`` must report that vector. Coordinates
+    whose bounds coincide are kept out: :meth:`_propose` returns, and :meth:`_accept` gets, the free
+    ones only; with every coordinate fixed the one point is proposed once, then ``done``."""
+
+    def __init__(self, space: Space, seed: int = 0, solver=None, **params: Any):
+        super().__init__(space, seed, solver=solver, **params)
+        self._free, self._fixed = free_coordinates(space)
+        self._pending: np.ndarray | None = None
+
+    def _propose(self) -> np.ndarray:
+        """The free coordinates of the next candidate."""
+        raise NotImplementedError
+
+    def _accept(self, free: np.ndarray, cost: float) -> None:
+        """The cost of the last proposal (its free coordinates)."""
+        raise NotImplementedError
+
+    def ask(self) -> np.ndarray:
+        if self._pending is None:
+            if self.done:
+                raise RuntimeError(f"{self.name}: done (the one fixed point was evaluated); nothing more to propose")
+            x = self._fixed.copy()
+            if self._free.any():
+                x[self._free] = self._propose()
+            self._pending = x
+        return self._pending.copy()
+
+    def tell(self, params: np.ndarray, cost: float) -> None:
+        check_told(self.name, self._pending, params)
+        super().tell(params, cost)
+
+    def _tell(self, params: np.ndarray, cost: float) -> None:
+        self._pending = None
+        if self._free.any():
+            self._accept(params[self._free], cost)
+        else:
+            self.done = True
+
+
 _REGISTRY: dict[str, type[Optimizer]] = {}
 
 
@@ -131,7 +189,7 @@ def make_optimizer(name: str, space: Space, seed: int = 0, solver=None, **params
 
 
 #: the modules that hold the bundled optimizers (each registers itself on import)
-BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd")
+BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd", "tpe", "cma_es")
 
 
 def _load_all() -> None:

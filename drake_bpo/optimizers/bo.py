@@ -24,7 +24,7 @@ import skopt
 from skopt.utils import cook_estimator
 from threadpoolctl import ThreadpoolController
 
-from drake_bpo.optimizers.base import Optimizer, register
+from drake_bpo.optimizers.base import Optimizer, free_coordinates, register
 
 ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge", "EIps", "PIps")
 INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")
@@ -96,8 +96,7 @@ class BayesianOptimization(Optimizer):
                 raise ValueError(f"bo: {key} must be an integer >= 1, but got {v!r}")
 
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)
-        self._free = upper > lower
-        self._fixed_values = lower.copy()
+        self._free, self._fixed_values = free_coordinates(space)
         self._per_second = p["acq_func"].endswith("ps")
         self._batch = int(p["batch_size"]) if p["ask_strategy"] != "default" else None
         self._queue: deque[list[float]] = deque()

@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 import pygad
 
-from drake_bpo.optimizers.base import Optimizer, register
+from drake_bpo.optimizers.base import Optimizer, check_told, register
 
 #: standard deviation of the Gaussian mutation noise (m for positions, rad for rotation elements)
 MUTATION_STD = 1.0
@@ -236,11 +236,7 @@ class GeneticAlgorithm(Optimizer):
         return self._pending.copy()
 
     def tell(self, params: np.ndarray, cost: float) -> None:
-        if self._pending is None:
-            raise ValueError("ga: tell() without an outstanding ask()")
-        if not np.array_equal(np.asarray(params, float), self._pending):
-            raise ValueError(f"ga: tell() must report the asked vector {self._pending.tolist()}, "
-                             f"but got {np.asarray(params).tolist()}")
+        check_told(self.name, self._pending, params)
         super().tell(params, cost)
 
     def _tell(self, params: np.ndarray, cost: float) -> None:

@@ -27,12 +27,12 @@ from drake_bpo.errors import InputError
 from drake_bpo.study import stats
 
 SET_ORDER = ["simple", "hard", "real", "edge_medium", "edge_hard"]
-OPTIMIZER_ORDER = ["dummy", "random", "ga", "bo", "sgd"]
+OPTIMIZER_ORDER = stats.OPTIMIZER_ORDER
 SPACE_ORDER = ["xyz", "xyz_rotvec"]
 #: our task set → the study's set name in paper_results
 PAPER_SET = {"simple": "test_simple", "hard": "test_hard", "real": "test_realworld",
              "edge_medium": "test_edge_medium", "edge_hard": "test_edge_hard"}
-#: our optimizer name → the study's
+#: our optimizer name → the study's (tpe and cmaes were not in the study: no published numbers)
 PAPER_ALG = {"dummy": "Dummy", "random": "Random", "ga": "GA", "bo": "BO", "sgd": "SGD"}
 PAPER_BUDGET_S = 1200.0
 RUN_FIELDS = ["run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s",

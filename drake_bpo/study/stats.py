@@ -210,10 +210,13 @@ def bonferroni(p_values: Sequence[float] | np.ndarray, n_tests: int | None = Non
     return np.minimum(p * m, 1.0)
 
 
+#: the order of the optimizers in every table and figure (others follow, sorted by name)
+OPTIMIZER_ORDER = ["dummy", "random", "ga", "bo", "sgd", "tpe", "cmaes"]
+
+
 def _order_groups(groups: Sequence[Hashable]) -> list:
-    known = ["dummy", "random", "ga", "bo", "sgd"]
     gl = list(dict.fromkeys(groups))
-    return [g for g in known if g in gl] + sorted((g for g in gl if g not in known), key=str)
+    return [g for g in OPTIMIZER_ORDER if g in gl] + sorted((g for g in gl if g not in OPTIMIZER_ORDER), key=str)
 
 
 def wilcoxon_pairs(df: pd.DataFrame, value_col: str = "best_cost", pair_col: str = "task_id",

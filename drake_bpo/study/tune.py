@@ -34,7 +34,7 @@ from typing import Any, Callable
 
 from drake_bpo.errors import DrakeBpoError
 
-TUNABLE = ("ga", "bo", "sgd")
+TUNABLE = ("ga", "bo", "sgd", "tpe", "cmaes")
 
 # ---- the study's search spaces ----------------------------------------------------------------------
 GA_CROSSOVER = ("single_point", "two_points")
@@ -67,6 +67,9 @@ def search_space(optimizer: str, trial) -> dict[str, Any]:
     (β = 1 − that, so β ∈ [0, 1 − 1e-5]). Conditional parameters are sampled only when they apply:
     BO's ``kappa`` for LCB, ``xi`` for EI/PI(s), ``batch_size`` unless ``ask_strategy`` is default;
     GA's ``num_parents_mating`` ≤ ``population_size`` and ``keep_parents`` ≤ ``num_parents_mating``.
+    TPE and CMA-ES were not in the study; their spaces are ours: TPE's ``n_startup_trials`` in
+    [1, 100] (log) and ``multivariate``; CMA-ES's ``sigma0`` in [0.02, 0.5] of the width (log) and
+    ``population_size`` in [4, 64] (log; ``inc_popsize`` stays 2, IPOP).
     """
     if optimizer == "ga":
         population_size = trial.suggest_int("population_size", 5, 50)
@@ -102,6 +105,16 @@ def search_space(optimizer: str, trial) -> dict[str, Any]:
             "beta2": 1.0 - trial.suggest_float("one_minus_beta2", 1e-5, 1.0, log=True),
             "local_ik_iter": trial.suggest_int("local_ik_iter", 1, 1000, log=True),
             "local_opt_steps": trial.suggest_int("local_opt_steps", 1, 1000, log=True),
+        }
+    if optimizer == "tpe":  # not in the study: Optuna's TPE as a base-pose optimizer
+        return {
+            "n_startup_trials": trial.suggest_int("n_startup_trials", 1, 100, log=True),
+            "multivariate": trial.suggest_categorical("multivariate", (False, True)),
+        }
+    if optimizer == "cmaes":  # not in the study; the library's default population (7 or 9) lies inside
+        return {
+            "sigma0": trial.suggest_float("sigma0", 0.02, 0.5, log=True),
+            "population_size": trial.suggest_int("population_size", 4, 64, log=True),
         }
     raise ValueError(f"no search space for optimizer {optimizer!r}; tunable: {list(TUNABLE)}")
 
