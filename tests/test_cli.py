@@ -85,10 +85,11 @@ def test_solve_rejects_unknown_optimizer(tmp_path):
     assert out.returncode == 2 and "unknown optimizer 'nope'" in out.stderr
 
 
-def _example_with_a_mesh(tmp_path: Path) -> Path:
+def _example_with_a_mesh(tmp_path: Path, subdivisions: int = 0) -> Path:
     """The bundled example task plus a non-convex mesh obstacle out of the robot's reach: a square ring
-    subdivided to 8192 triangles, which CoACD takes about 2 s of CPU to decompose. The file lies at
-    ``<tmp_path>/<ID>.json``, so the mesh path is relative to tmp_path."""
+    of 32 triangles, each split in 4 ``subdivisions`` times (5: 32768 triangles, which CoACD takes
+    about 4 s of CPU to decompose; 0: about 0.4 s). The file lies at ``<tmp_path>/<ID>.json``, so the
+    mesh path is relative to tmp_path."""
     import trimesh
 
     from tests.test_meshes import _ring
@@ -96,7 +97,7 @@ def _example_with_a_mesh(tmp_path: Path) -> Path:
     d = json.loads(example_task_path().read_text())
     tmp_path.mkdir(parents=True, exist_ok=True)
     mesh = trimesh.load(_ring(tmp_path / "ring.stl"))
-    for _ in range(4):
+    for _ in range(subdivisions):
         mesh = trimesh.Trimesh(*trimesh.remesh.subdivide(mesh.vertices, mesh.faces))
     mesh.export(tmp_path / "ring.stl")
     d["obstacles"].append({"ID": "ring", "name": None, "collision": [{
@@ -110,15 +111,17 @@ def _example_with_a_mesh(tmp_path: Path) -> Path:
 
 def test_mesh_decomposition_is_not_charged_to_the_budget(tmp_path):
     # A budget shorter than the decomposition: charged to it, the run would end with no evaluation.
-    task = _example_with_a_mesh(tmp_path / "task")
+    # (The budget still covers building the scene and the robot's reach, uncached here: ~0.5 s.)
+    task = _example_with_a_mesh(tmp_path / "task", subdivisions=5)
     env = {**os.environ, "DRAKE_BPO_CACHE": str(tmp_path / "cache")}
     out = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", str(task), "--optimizer", "random",
-                          "--budget", "1", "--seed", "1", "--out", str(tmp_path / "run")],
+                          "--budget", "3", "--seed", "1", "--out", str(tmp_path / "run")],
                          capture_output=True, text=True, env=env)
     assert "decomposing mesh ring.stl" in out.stderr, out.stderr
     assert out.returncode == 0, out.stdout + out.stderr
     assert "validator: valid" in out.stdout
     # prepare fills the cache ahead of a run: a second cache is filled once, then found.
+    task = _example_with_a_mesh(tmp_path / "small")
     env2 = {**env, "DRAKE_BPO_CACHE": str(tmp_path / "cache2")}
     first = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "prepare", str(task)],
                            capture_output=True, text=True, env=env2)
