@@ -177,16 +177,15 @@ class _Program:
         self.base_vars = q[scene.base_q_index]
         self.arm_vars = q[scene.arm_q_index]
         nb = len(scene.base_q_index)
-        self.base_binding = self.prog.AddBoundingBoxConstraint(np.zeros(nb), np.zeros(nb), self.base_vars) if nb else None
+        self.base_binding = self.prog.AddBoundingBoxConstraint(np.zeros(nb), np.zeros(nb), self.base_vars)
         self.solver = SnoptSolver()
         self.prog.SetSolverOption(self.solver.solver_id(), "Major iterations limit", options.major_iterations)
         self.q_all = q
 
     def _pin_base(self, X_WB: RigidTransform | None) -> None:
         """Bound the virtual base coordinates to X_WB (``None``: the scene's fixed base)."""
-        if self.base_binding is not None:
-            b = self.scene.base_coordinates(self.scene.base_pose(X_WB))
-            self.base_binding.evaluator().set_bounds(b, b)
+        b = self.scene.base_coordinates(self.scene.base_pose(X_WB))
+        self.base_binding.evaluator().set_bounds(b, b)
 
     def solve(self, X_WB: RigidTransform | None, q0: np.ndarray) -> np.ndarray | None:
         """Solve from the arm start q0 at base X_WB; the arm q on success, else None."""

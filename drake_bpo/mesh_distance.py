@@ -158,10 +158,9 @@ class MeshDistance:
         self.scene = scene
         plant, inspector = scene.plant, scene.scene_graph.model_inspector()
         self._inspector = inspector
-        self._piece_mesh = {}  # GeometryId of a piece -> (oi, si)
+        self._piece_mesh = scene.mesh_pieces  # GeometryId of a piece -> (oi, si)
         self._meshes: dict[tuple[int, int], _Mesh] = {}
-        for gid, (oi, si) in scene.mesh_pieces.items():
-            self._piece_mesh[gid] = (oi, si)
+        for oi, si in scene.mesh_pieces.values():
             if (oi, si) not in self._meshes:
                 obstacle = scene.task.obstacles[oi]
                 self._meshes[(oi, si)] = _Mesh(obstacle.shapes[si], f"obstacle {obstacle.id!r}")

@@ -33,7 +33,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -151,8 +151,9 @@ def convex_pieces(mesh_file: str | Path, scale: tuple[float, float, float] = (1.
 def decompose(mesh_file: str | Path, scale: tuple[float, float, float] = (1.0, 1.0, 1.0), *,
               cache_dir: str | Path | None = None, threshold: float = DEFAULT_THRESHOLD,
               max_pieces: int = DEFAULT_MAX_PIECES, source: str | Path | None = None,
-              field: str = "") -> Decomposition:
-    """Like :func:`convex_pieces`, with the details: whether it was cached, the time it took, the key."""
+              field: str = "", on_miss: Callable[[], None] | None = None) -> Decomposition:
+    """Like :func:`convex_pieces`, with the details: whether it was cached, the time it took, the key.
+    ``on_miss()`` is called when the entry is not cached, before the decomposition runs."""
     mesh_file = Path(mesh_file)
     err = _Errors(mesh_file, source, field)
     scale_t = _check_scale(scale, err)
@@ -166,6 +167,8 @@ def decompose(mesh_file: str | Path, scale: tuple[float, float, float] = (1.0, 1
     hit = _read_entry(entry, key)
     if hit is not None:
         return hit
+    if on_miss is not None:
+        on_miss()
 
     vertices, faces = _load_mesh(mesh_file, err, scale_t)
     t0 = time.perf_counter()
@@ -436,15 +439,13 @@ def prepare(task, *, say=None, cache_dir: str | Path | None = None) -> list[Deco
     The solver's CPU-time budgets start after this (``drake_bpo.optimizers.run.solve_task``), so a
     first run on a new mesh task gets the same budget for its search as a cached one."""
     out = []
-    root = (Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()).absolute()
     for shape in mesh_shapes(task):
-        scale = tuple(shape.scale)
-        key = cache_key(shape.mesh_file, scale)
-        if say is not None and _read_entry(root / key, key) is None:
-            say(f"decomposing mesh {Path(shape.mesh_file).name} into convex pieces (CoACD; once, then cached) …")
-        d = decompose(shape.mesh_file, scale, cache_dir=cache_dir)
+        name = Path(shape.mesh_file).name
+        on_miss = None if say is None else \
+            (lambda: say(f"decomposing mesh {name} into convex pieces (CoACD; once, then cached) …"))
+        d = decompose(shape.mesh_file, tuple(shape.scale), cache_dir=cache_dir, on_miss=on_miss)
         if say is not None and not d.cached:
-            say(f"{Path(shape.mesh_file).name}: {len(d.paths)} convex pieces from {d.n_triangles} triangles "
-                f"in {d.seconds:.1f} s (cached in {d.entry})")
+            say(f"{name}: {len(d.paths)} convex pieces from {d.n_triangles} triangles in {d.seconds:.1f} s "
+                f"(cached in {d.entry})")
         out.append(d)
     return out
