@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -157,6 +158,36 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0 if report.valid else 1
 
 
+# ---- robustness ---------------------------------------------------------------------------------------
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from drake_bpo.errors import InputError
+    from drake_bpo.meshes import prepare
+    from drake_bpo.optimizers.run import say
+    from drake_bpo.placements import robustness, robustness_text
+    from drake_bpo.solution import load_solution
+    from drake_bpo.solver import SolverOptions, TaskSolver
+    from drake_bpo.task import load_task
+
+    task = load_task(args.task)
+    solution = load_solution(args.solution)
+    if solution.task_id != task.id:
+        raise InputError(args.solution, "taskID", f"the solution is for task {solution.task_id!r}, but "
+                                                  f"{args.task} is task {task.id!r}")
+    task.require_supported()
+    prepare(task, say=say)
+    solver = TaskSolver(task, options=SolverOptions(goal_order=args.goal_order))
+    rob = robustness(task, solution, solver, samples=args.samples, position_error=args.position_error,
+                     angle_error=args.angle_error, seed=args.seed, margin=args.margin)
+    if args.json:
+        print(json.dumps(rob, indent=2))
+    else:
+        print(f"{rob['samples']} mounting errors within ±{rob['position_error_m']:g} m, ±{rob['angle_error_deg']:g} deg "
+              f"(seed {rob['seed']}) of the base of {args.solution} (cycle time {solution.cost:.3f} s):")
+        print(robustness_text(rob))
+        print(f"({rob['cpu_s']:.1f} s CPU)")
+    return 0
+
+
 # ---- solve --------------------------------------------------------------------------------------------
 def cmd_solve(args: argparse.Namespace) -> int:
     from drake_bpo.optimizers.run import solve_cli
@@ -189,17 +220,79 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_cli(args)
 
 
-def _distance(text: str) -> float:
-    """argparse type: a finite distance >= 0 [m]."""
-    import math
+def _checked(convert, kind: str, ok, requirement: str):
+    """An argparse type: ``convert(text)`` (ValueError: "expected ``kind``"), then ``ok(value)``
+    (False: "expected ``requirement``")."""
+    def parse(text: str):
+        try:
+            v = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {requirement}, got {text!r}")
+        return v
 
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a distance in m, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a distance >= 0 in m, got {text!r}")
-    return v
+    return parse
+
+
+def _finite_at_least_zero(v: float) -> bool:
+    return math.isfinite(v) and v >= 0
+
+
+#: argparse type: a finite distance >= 0 [m]
+_distance = _checked(float, "a distance in m", _finite_at_least_zero, "a distance >= 0 in m")
+
+
+def _at_least_zero(unit: str):
+    """argparse type: a finite number >= 0 in ``unit``."""
+    return _checked(float, f"a number in {unit}", _finite_at_least_zero, f"a finite number >= 0 in {unit}")
+
+
+def _whole(minimum: int):
+    """argparse type: a whole number >= ``minimum``."""
+    return _checked(int, "a whole number", lambda v: v >= minimum, f"a whole number >= {minimum}")
+
+
+def _mounting_error_arguments(s: argparse.ArgumentParser) -> None:
+    """--position-error and --angle-error: the mounting error of the robustness check and the robust
+    objective (drake_bpo.placements.MountingError)."""
+    from drake_bpo.placements import ANGLE_ERROR_DEG, POSITION_ERROR_M
+
+    s.add_argument("--position-error", type=_distance, default=POSITION_ERROR_M, metavar="M",
+                   help=f"mounting error: each world coordinate of the base origin off by up to ±M m "
+                        f"(default {POSITION_ERROR_M:g})")
+    s.add_argument("--angle-error", type=_at_least_zero("deg"), default=ANGLE_ERROR_DEG, metavar="DEG",
+                   help=f"mounting error: the base turned about its origin by exp(r), each component of r "
+                        f"within ±DEG deg (default {ANGLE_ERROR_DEG:g})")
+
+
+def _placement_arguments(s: argparse.ArgumentParser) -> None:
+    """solve's --top, --robust-*, --objective (drake_bpo.placements)."""
+    from drake_bpo import placements as pl
+
+    s.add_argument("--top", type=_whole(1), default=pl.TOP_K, metavar="K",
+                   help=f"report the K best pairwise distinct bases of the run, solution_2.json ... for the "
+                        f"alternatives (default {pl.TOP_K}; 1: the best only)")
+    s.add_argument("--top-distance", type=_distance, default=pl.TOP_DISTANCE_M, metavar="M",
+                   help=f"distinct: positions at least M m apart (default {pl.TOP_DISTANCE_M:g}) ...")
+    s.add_argument("--top-angle", type=_at_least_zero("deg"), default=pl.TOP_ANGLE_DEG, metavar="DEG",
+                   help=f"... or, in space xyz_rotvec, rotations at least DEG deg apart (default {pl.TOP_ANGLE_DEG:g})")
+    s.add_argument("--robust-samples", type=_whole(0), default=pl.ROBUST_SAMPLES, metavar="N",
+                   help=f"mounting errors to check each reported base at, after the budget (default "
+                        f"{pl.ROBUST_SAMPLES}; 0: no robustness check)")
+    _mounting_error_arguments(s)
+    s.add_argument("--robust-seed", type=_whole(0), default=pl.ROBUST_SEED, metavar="S",
+                   help=f"seed of the mounting errors and of the robust objective's probes (default {pl.ROBUST_SEED})")
+    s.add_argument("--unchanged-margin", type=_distance, default=0.0, metavar="M",
+                   help="clearance [m] the unchanged trajectory must keep at a mounting error (default 0: contact)")
+    s.add_argument("--objective", choices=["plain", "robust"], default="plain",
+                   help="plain: the cycle time (default); robust: the cycle time plus --robust-penalty times "
+                        "the share of --robust-probes mounting errors at which the solver fails")
+    s.add_argument("--robust-probes", type=_whole(1), default=pl.ROBUST_PROBES, metavar="M",
+                   help=f"robust objective: mounting errors per successful candidate, counted in the budget "
+                        f"(default {pl.ROBUST_PROBES})")
+    s.add_argument("--robust-penalty", type=_at_least_zero("s"), default=pl.ROBUST_PENALTY_S, metavar="S",
+                   help=f"robust objective: seconds added when every probe fails (default {pl.ROBUST_PENALTY_S:g})")
 
 
 def _goal_order_argument(s: argparse.ArgumentParser) -> None:
@@ -272,7 +365,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     _goal_order_argument(s)
+    _placement_arguments(s)
     s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("robustness", help="how a solution fares when its base is mounted off: re-planned "
+                                          "feasibility and cycle time, and the unchanged trajectory")
+    s.add_argument("task", type=Path)
+    s.add_argument("solution", type=Path)
+    s.add_argument("--samples", type=_whole(1), default=32, metavar="N", help="mounting errors (default 32)")
+    _mounting_error_arguments(s)
+    s.add_argument("--seed", type=_whole(0), default=0, metavar="S", help="seed of the mounting errors (default 0)")
+    s.add_argument("--margin", type=_distance, default=0.0, metavar="M",
+                   help="clearance [m] the unchanged trajectory must keep (default 0: contact only)")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    _goal_order_argument(s)
+    s.set_defaults(func=cmd_robustness)
 
     s = sub.add_parser("bench", help="run a grid task x optimizer x space x seed, resumable, locally or on Ray")
     s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB", help="task files, folders or globs")

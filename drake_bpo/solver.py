@@ -130,6 +130,10 @@ class Result:
         configurations: per goal in visiting order, the configuration the tour uses [rad].
         trajectory: the sampled cycle on success.
         motion_methods: how many segments each method produced ('straight', 'kto', 'via', ...).
+        cpu_time: CPU seconds [s] of the whole evaluation.
+        score: the value an objective other than the cycle time gave this base [s]
+            (:class:`drake_bpo.placements.RobustObjective`), None for the plain objective; ``cost``
+            stays the cycle time either way (a solution file's cost is its trajectory's duration).
     """
 
     success: bool
@@ -144,10 +148,16 @@ class Result:
     trajectory: Trajectory | None = None
     motion_methods: dict[str, int] = field(default_factory=dict)
     cpu_time: float = 0.0
+    score: float | None = None
 
     @property
     def cycle_time(self) -> float | None:
         return self.cost if self.success else None
+
+    @property
+    def objective(self) -> float:
+        """What the optimizer minimizes [s]: ``score`` when an objective set one, else ``cost``."""
+        return self.cost if self.score is None else float(self.score)
 
     def summary_dict(self) -> dict:
         """JSON-ready summary (no trajectory)."""
@@ -267,12 +277,17 @@ class TaskSolver:
         return why
 
     # ---- the pipeline --------------------------------------------------------------------------------
-    def evaluate(self, X_WB: RigidTransform, deadline: float | None = None) -> Result:
+    def evaluate(self, X_WB: RigidTransform, deadline: float | None = None, *,
+                 check_base_box: bool = True) -> Result:
         """The cost of base pose X_WB (world frame); see the module doc for the stages.
 
         Args:
             deadline: absolute ``time.process_time()`` [s] after which the stages give up (an
                 optimizer's budget); the solver's own ``timeout`` applies too.
+            check_base_box: False skips the ``base`` stage: a base mounted slightly off a planned one
+                (``drake_bpo.placements``) may lie just outside the basePlacement box. The scene holds
+                every obstacle within ``SceneOptions.cull_margin`` (0.5 m) of the robot's reach from
+                the box, so bases a few cm outside it are checked exactly.
         """
         opt = self.options
         t_start = time.process_time()
@@ -286,7 +301,7 @@ class TaskSolver:
             return res
 
         t0 = time.process_time()
-        if not self.task.base.contains(X_WB):
+        if check_base_box and not self.task.base.contains(X_WB):
             times["base"] = time.process_time() - t0
             return done("base", "base pose outside the basePlacement box")
         times["base"] = time.process_time() - t0

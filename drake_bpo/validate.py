@@ -70,13 +70,16 @@ def _first_index(mask: np.ndarray) -> int:
 
 
 def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, edge_step: float = 0.01,
-             max_reasons_per_check: int = 3) -> ValidationReport:
+             max_reasons_per_check: int = 3, check_base_box: bool = True) -> ValidationReport:
     """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution.
 
     Args:
         margin: the clearance [m] demanded between the robot and the obstacles and between robot
             bodies that are not neighbouring modules (0: contact only).
         edge_step: the joint-space step [rad] of the check between consecutive samples.
+        check_base_box: False leaves out the basePlacement check, and only it: the robustness check
+            (``drake_bpo.placements``) validates a solution's unchanged trajectory at a base mounted
+            slightly off, which may lie outside the box.
     """
     from drake_bpo.robot import robot_spec
     from drake_bpo.scene import Scene, SceneOptions
@@ -88,7 +91,7 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
     if solution.task_id != task.id:
         rep.fail(f"task: the solution is for {solution.task_id!r}, the task is {task.id!r}")
     X_WB = solution.X_WB
-    if not task.base.contains(X_WB):
+    if check_base_box and not task.base.contains(X_WB):
         rep.fail(f"base: base position {np.round(X_WB.translation(), 4).tolist()} m lies outside the basePlacement box")
     try:
         spec = robot_spec(solution.module_order, source="moduleOrder")

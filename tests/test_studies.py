@@ -5,6 +5,7 @@ bookkeeping right when the library under them changes."""
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -60,3 +61,19 @@ def test_bench_verdicts_reads_solutions_and_finds_their_tasks(tmp_path):
     (row,) = verdicts(files)
     assert task_file_for(row["task"]) == example_task_path()
     assert row["valid"] is True and row["valid_contact"] is True, row
+
+
+def test_bench_placements_runs_resumes_and_prints_its_figures(tmp_path):
+    out = tmp_path / "placements"
+    cmd = [sys.executable, str(ROOT / "studies" / "bench_placements.py"), "--tasks", str(example_task_path()),
+           "--optimizers", "random", "--budget", "2", "--samples", "2", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for objective in ("plain", "robust"):
+        run = json.loads((out / f"tasks-simple_0-random-{objective}" / "run.json").read_text())
+        assert run["objective"] == objective and run["success"], run
+        assert run["placements"][0]["robustness"]["samples"] == 2
+    assert "alternatives (K=3, plain): solved 1/1" in proc.stdout, proc.stdout
+    assert "feasible share median" in proc.stdout and "CPU per evaluation" in proc.stdout, proc.stdout
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and again.stdout.count("skip ") == 2, again.stdout + again.stderr

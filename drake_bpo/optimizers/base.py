@@ -25,7 +25,10 @@ import numpy as np
 
 from drake_bpo.space import Space
 
-TRACE_COLUMNS = ("eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost")
+#: ``cost`` is the evaluation's cost (cycle time or failure cost) [s]; ``score`` the objective the optimizer
+#: was told (= ``cost`` for the plain objective, see ``Result.objective``); ``best_cost`` the best score so far
+TRACE_COLUMNS = ("eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost",
+                 "score")
 
 
 def better(success: bool, cost: float, best_success: bool | None, best_cost: float) -> bool:
@@ -263,6 +266,10 @@ def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict
         stop: Callable[[], bool] | None = None, max_evals: int | None = None) -> RunResult:
     """The loop that joins an optimizer to the task solver: ask, evaluate, tell, record.
 
+    ``solver`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a Result:
+    the TaskSolver, or an objective that wraps it (``drake_bpo.placements.RobustObjective``); the
+    optimizer is told ``Result.objective`` and the best is the best by it.
+
     Stops when the budget is spent, ``stop()`` returns True, the optimizer is done, or after
     ``max_evals``; a KeyboardInterrupt also stops it and the best so far is returned."""
     space = optimizer.space
@@ -277,13 +284,15 @@ def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict
             if budget.exhausted():  # the optimizer's own work may have spent the rest
                 break
             result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
-            optimizer.tell(params, result.cost)
-            if better(result.success, result.cost, None if res.best is None else res.best.success,
-                      math.inf if res.best is None else res.best.cost):
+            score = result.objective
+            optimizer.tell(params, score)
+            if better(result.success, score, None if res.best is None else res.best.success,
+                      math.inf if res.best is None else res.best.objective):
                 res.best, res.best_params = result, params.copy()
             row = {"eval": len(res.trace), "cpu_time": budget.used(), "wall_time": time.perf_counter() - wall0,
                    "cost": float(result.cost), "success": bool(result.success), "stage": result.stage,
-                   "reason": result.reason, "params": params.tolist(), "best_cost": float(res.best.cost)}
+                   "reason": result.reason, "params": params.tolist(), "best_cost": float(res.best.objective),
+                   "score": float(score)}
             res.trace.append(row)
             if on_eval:
                 on_eval(row)

@@ -114,10 +114,13 @@ class TraceWriter:
 
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
-               goal_order: str = "task", quiet: bool = False):
+               goal_order: str = "task", quiet: bool = False, objective=None):
     """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
     solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
-    progress lines from building a large scene either."""
+    progress lines from building a large scene either; ``objective``: None for the cycle time, or
+    :class:`~drake_bpo.placements.RobustSettings` for the robust objective (the optimizer and the run
+    loop then see :class:`~drake_bpo.placements.RobustObjective`; the TaskSolver returned is the plain
+    one it wraps)."""
     from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names, run
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
@@ -131,8 +134,13 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
     if solver is None:
         solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order),
                             progress=False if quiet else None)
+    evaluator = solver
+    if objective is not None:
+        from drake_bpo.placements import RobustObjective
+
+        evaluator = RobustObjective(solver, objective)
     space = make_space(space_name, task)
-    opt = make_optimizer(optimizer, space, seed=seed, solver=solver, **(params or {}))
+    opt = make_optimizer(optimizer, space, seed=seed, solver=evaluator, **(params or {}))
     callbacks = []
     writer = TraceWriter(trace_path) if trace_path else None
     if writer:
@@ -151,7 +159,7 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
 
         callbacks.append(tick)
     try:
-        result = run(opt, solver, budget, on_eval=lambda row: [cb(row) for cb in callbacks])
+        result = run(opt, evaluator, budget, on_eval=lambda row: [cb(row) for cb in callbacks])
     finally:
         if writer:
             writer.close()
@@ -253,16 +261,20 @@ def solve_cli(args) -> int:
         print(f"{prog}: error: {out}", file=sys.stderr)
         return 2
     progress = (not args.no_progress) and sys.stderr.isatty()
+    objective = robust_settings(args)
     print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
-          f"budget {args.budget:g} s CPU, seed {args.seed}")
+          f"budget {args.budget:g} s CPU, seed {args.seed}, objective {args.objective}")
     result, solver = solve_task(task, args.optimizer, args.space, args.budget, args.seed,
                                 failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
-                                progress=progress, goal_order=args.goal_order, quiet=args.no_progress)
+                                progress=progress, goal_order=args.goal_order, quiet=args.no_progress,
+                                objective=objective)
     summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
                                "params": params, "evaluations": len(result.trace), "stopped": result.stopped,
-                               "cpu_s": result.cpu_time, "success": result.success}
+                               "cpu_s": result.cpu_time, "success": result.success,
+                               "objective": args.objective,
+                               "robust_objective": objective.to_json() if objective else None}
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
     if not result.success:
@@ -275,18 +287,63 @@ def solve_cli(args) -> int:
     best = result.best
     first = next(r for r in result.trace if r["success"])
     best_row = _best_row(result.trace)
+    notes = f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU"
     solution = best.to_solution(solver)
-    solution = replace(solution, computation_time=result.cpu_time,
-                       notes=f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU")
+    solution = replace(solution, computation_time=result.cpu_time, notes=notes)
     write_solution(solution, out / "solution.json")
     report = validate(task, solution)
-    summary.update({"best_cost_s": best.cost, "best_eval": best_row["eval"], "best_cpu_s": best_row["cpu_time"],
+    summary.update({"best_cost_s": best.cost, "best_score_s": best.objective, "best_eval": best_row["eval"],
+                    "best_cpu_s": best_row["cpu_time"],
                     "first_success_cpu_s": first["cpu_time"], "base_params": best_row["params"],
                     "valid": report.valid, "invalid_reasons": report.reasons})
-    (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
     xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
-    print(f"best cycle time {best.cost:.3f} s, found at evaluation {best_row['eval'] + 1} of {len(result.trace)} "
+    score = f" (score {best.objective:.3f} s)" if args.objective != "plain" else ""
+    print(f"best cycle time {best.cost:.3f} s{score}, found at evaluation {best_row['eval'] + 1} of {len(result.trace)} "
           f"after {best_row['cpu_time']:.1f} s CPU; base at ({xyz}) m")
     print(f"first success after {first['cpu_time']:.2f} s CPU; validator: {'valid' if report.valid else 'INVALID'}")
-    print(f"wrote {out / 'solution.json'}, {out / 'trace.csv'}, {out / 'run.json'}")
+    placements = solve_placements(args, task, solver, result, best, solution, report, out, notes)
+    summary.update(placements)
+    (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+    extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
+    print(f"wrote {out / 'solution.json'}{extra}, {out / 'trace.csv'}, {out / 'run.json'}")
     return 0 if report.valid else 1
+
+
+def robust_settings(args):
+    """The robust objective's settings of ``solve``'s arguments, None for ``--objective plain``."""
+    from drake_bpo.placements import RobustSettings
+
+    if args.objective == "plain":
+        return None
+    return RobustSettings(probes=args.robust_probes, penalty_s=args.robust_penalty,
+                          position_error_m=args.position_error, angle_error_deg=args.angle_error,
+                          seed=args.robust_seed)
+
+
+def solve_placements(args, task, solver, result, best, solution, report, out: Path, notes: str) -> dict[str, Any]:
+    """``solve``'s placements (after the budget): the ``--top`` distinct best bases of the trace, the
+    alternatives' solutions written and validated, the robustness of each; printed as a table, returned
+    as run.json's ``placements`` and ``top`` keys."""
+    from drake_bpo.placements import (RobustnessSettings, TopSettings, alternatives, distinct_top, placement_of,
+                                      placements_table, robustness)
+    from drake_bpo.space import make_space
+
+    top = TopSettings(args.top, args.top_distance, args.top_angle)
+    rows = distinct_top(result.trace, args.space, top.k, top.distance_m, top.angle_deg)
+    first = placement_of(1, rows[0], best.X_WB, best.cost, best.cost)
+    first.solution, first.valid, first.invalid_reasons = "solution.json", report.valid, list(report.reasons)
+    found = [(first, solution)] + alternatives(task, solver, make_space(args.space, task), rows[1:], best.cost, out,
+                                               notes=notes, computation_time=result.cpu_time, say=say)
+    rob = RobustnessSettings(args.robust_samples, args.position_error, args.angle_error, args.robust_seed,
+                             args.unchanged_margin)
+    if rob.samples:
+        for p, sol in found:
+            if sol is None:
+                continue
+            say(f"robustness of placement {p.rank}: {rob.samples} mounting errors ...")
+            p.robustness = robustness(task, sol, solver, samples=rob.samples, position_error=rob.position_error_m,
+                                      angle_error=rob.angle_error_deg, seed=rob.seed, margin=rob.margin_m)
+    placements = [p for p, _ in found]
+    print(placements_table(placements, top, args.space))
+    return {"placements": [p.to_json() for p in placements],
+            "top": {"k": top.k, "found": len(placements), "distance_m": top.distance_m, "angle_deg": top.angle_deg}}

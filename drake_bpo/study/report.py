@@ -38,7 +38,7 @@ PAPER_BUDGET_S = 1200.0
 RUN_FIELDS = ["run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s",
               "failure_cost", "status", "error", "success", "best_cost", "first_success_cpu_s", "n_evals",
               "cpu_s", "valid"]
-TRACE_FIELDS = ["eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost"]
+TRACE_FIELDS = ["eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost", "score"]
 _REQUIRED = ["task_id", "optimizer", "space", "seed", "status"]
 _REQUIRED_OK = ["success", "best_cost"]
 
