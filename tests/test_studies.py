@@ -54,7 +54,7 @@ def test_bench_verdicts_reads_solutions_and_finds_their_tasks(tmp_path):
 
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", "--optimizer", "random", "--budget", "2",
-                           "--seed", "3", "--out", str(out)], capture_output=True, text=True, timeout=300)
+                           "--seed", "3", "--top", "1", "--robust-samples", "0", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     files = solution_files([str(tmp_path)])
     assert files == [out / "solution.json"]

@@ -42,6 +42,14 @@ def better(success: bool, cost: float, best_success: bool | None, best_cost: flo
     return cost < best_cost
 
 
+def objective_of(result) -> float:
+    """What the optimizer is told for an evaluation's result [s]: ``Result.objective`` (the score of an
+    objective such as ``drake_bpo.placements.RobustObjective``, else the cost), or ``cost`` for a
+    stand-in result that has only ``cost``, ``success``, ``stage`` and ``reason``."""
+    objective = getattr(result, "objective", None)
+    return float(result.cost if objective is None else objective)
+
+
 def best_row(rows: list[dict]) -> dict | None:
     """The best of trace rows (``success``, ``cost``) by :func:`better`, the earliest among equals."""
     best = None
@@ -284,14 +292,14 @@ def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict
             if budget.exhausted():  # the optimizer's own work may have spent the rest
                 break
             result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
-            score = result.objective
+            score = objective_of(result)
             optimizer.tell(params, score)
             if better(result.success, score, None if res.best is None else res.best.success,
-                      math.inf if res.best is None else res.best.objective):
+                      math.inf if res.best is None else objective_of(res.best)):
                 res.best, res.best_params = result, params.copy()
             row = {"eval": len(res.trace), "cpu_time": budget.used(), "wall_time": time.perf_counter() - wall0,
                    "cost": float(result.cost), "success": bool(result.success), "stage": result.stage,
-                   "reason": result.reason, "params": params.tolist(), "best_cost": float(res.best.objective),
+                   "reason": result.reason, "params": params.tolist(), "best_cost": objective_of(res.best),
                    "score": float(score)}
             res.trace.append(row)
             if on_eval:
