@@ -184,6 +184,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    if args.task.is_dir():  # a solve output folder: its report page
+        from drake_bpo.report_page import report_cli
+
+        return report_cli(args)
     from drake_bpo.viz import view_cli
 
     return view_cli(args)
@@ -271,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
     s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--report", action="store_true", help="also write the report page DIR/report.html (as drake-bpo "
+                   "view DIR does)")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_solve)
 
@@ -321,8 +327,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=Path("out/tune"), help="folder for the study and the best YAML")
     s.set_defaults(func=cmd_tune)
 
-    s = sub.add_parser("view", help="show a task (and a solution) in Meshcat, or write a static HTML page")
-    s.add_argument("task", type=Path)
+    s = sub.add_parser("view", help="show a task (and a solution) in Meshcat, or write a static HTML page; "
+                                    "given a solve output folder, write its report page")
+    s.add_argument("task", type=Path, metavar="TASK_OR_FOLDER",
+                   help="a CoBRA task file, or the output folder of drake-bpo solve: then write its report page "
+                        "(scene, placements, convergence, robustness) to --html (default FOLDER/report.html)")
     s.add_argument("solution", type=Path, nargs="?", default=None)
     s.add_argument("--base", nargs="+", type=float, default=None, metavar="V",
                    help="show the robot at this base pose (x y z [rx ry rz]) instead of a solution's")

@@ -5,8 +5,9 @@ port 7000 and up by default): the obstacles, the basePlacement box (the allowed 
 translucent box with its edges drawn), and every goal pose as a coordinate triad (x red, y green,
 z blue; each under its goal ID in Meshcat's scene tree). :meth:`Viewer.show_base` adds the robot at a
 base pose, :meth:`Viewer.show_solution` plays a solution's trajectory as a Meshcat animation and draws
-the TCP's path as a line, and :meth:`Viewer.static_html` writes everything, animation included, as one
-self-contained HTML page (no server and no network needed to view it).
+the TCP's path as a line, :meth:`Viewer.show_ghost_base` marks another base placement with a
+translucent copy of the robot's first module, and :meth:`Viewer.static_html` writes everything,
+animation included, as one self-contained HTML page (no server and no network needed to view it).
 
 The robot is drawn from the illustration geometry of a :class:`~drake_bpo.scene.Scene` (the same
 robot and obstacles the solver checks): each body is one Meshcat path whose pose is set from the
@@ -44,11 +45,15 @@ PATHS = {
     "goals": f"{ROOT}/goals",
     "robot": f"{ROOT}/robot",
     "tcp_path": f"{ROOT}/tcp_path",
+    "ghost_bases": f"{ROOT}/ghost_bases",
 }
-"""Meshcat paths of what the viewer draws (a goal's triad is at ``goals/<goal ID>``)."""
+"""Meshcat paths of what the viewer draws (a goal's triad is at ``goals/<goal ID>``, a ghost base at
+``ghost_bases/<label>``)."""
 
 BASE_PLACEMENT_COLOR = (0.25, 0.75, 0.35, 0.18)  # RGBA: translucent green
 TCP_PATH_COLOR = (0.85, 0.1, 0.55, 1.0)  # RGBA: magenta
+GHOST_COLOR = (0.6, 0.3, 0.85, 0.45)  # RGBA: translucent purple
+GHOST_PIN_LENGTH = 0.5  # m: the pin above a ghost base that makes it easy to find
 TRIAD_LENGTH = 0.1  # m
 TRIAD_RADIUS = 0.005  # m
 
@@ -129,6 +134,18 @@ def as_pose(X_WB: Any) -> RigidTransform:
         return pose_from_xyz_rotvec(a)
     raise InputError("--base", "", "a base pose is 3 numbers (x y z in m) or 6 (x y z rx ry rz, axis-angle in "
                      f"rad), all finite, but got {a.tolist()}")
+
+
+def write_page(path: str | Path, text: str) -> Path:
+    """Write an HTML page (UTF-8), its folder created; returns the path. InputError naming the file
+    when it cannot be written."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as e:
+        raise InputError(path, "", f"cannot write: {e.strerror or e}") from None
+    return path
 
 
 def check_solution(task: Task, solution: Solution, file: str | Path = "<solution>",
@@ -242,6 +259,40 @@ class Viewer:
         p_WT = self.tcp_positions(solution)
         mc.SetLine(PATHS["tcp_path"], p_WT, line_width=3.0, rgba=_rgba(TCP_PATH_COLOR))
 
+    def show_ghost_base(self, X_WB: Any, label: str, rgba: tuple[float, float, float, float] = GHOST_COLOR) -> str:
+        """Draw a translucent "ghost" of the robot's first module (its pedestal) with base B at ``X_WB``
+        (see :func:`as_pose`), and a pin of :data:`GHOST_PIN_LENGTH` along B's z above it, at
+        ``ghost_bases/<label>`` (the label names it in Meshcat's scene tree). Another base placement
+        than the one the robot stands on; the robot and its animation are left alone. Returns the path.
+        """
+        from pydrake.geometry import Cylinder, Role, Sphere
+        from pydrake.math import RigidTransform
+
+        X_WB = as_pose(X_WB)
+        scene = self._scene(self._spec)
+        path = f"{PATHS['ghost_bases']}/{_name(label)}"
+        self.meshcat.Delete(path)
+        plant, inspector = scene.plant, scene.scene_graph.model_inspector()
+        pc = scene.set_configuration(X_WB, np.zeros(scene.num_joints))
+        top = 0.0  # m: the highest point of the module above B, where the pin starts
+        for bi in plant.GetBodyIndices(scene.robot.instances[0]):
+            frame_id = plant.GetBodyFrameIdIfExists(bi)
+            geometries = inspector.GetGeometries(frame_id, Role.kIllustration) if frame_id else []
+            X_WBody = plant.EvalBodyPoseInWorld(pc, plant.get_body(bi))
+            body_path = f"{path}/module/{_name(plant.get_body(bi).name())}"
+            for k, gid in enumerate(geometries):
+                self._set_geometry(inspector, gid, f"{body_path}/{k}", rgba)
+                X_BG = X_WB.InvertAndCompose(X_WBody @ inspector.GetPoseInFrame(gid))
+                top = max(top, float(_shape_points(inspector.GetShape(gid), X_BG)[:, 2].max()))
+            self.meshcat.SetTransform(body_path, X_WBody)
+        solid = _rgba((*rgba[:3], max(rgba[3], 0.8)))
+        self.meshcat.SetObject(f"{path}/pin/stem", Cylinder(0.008, GHOST_PIN_LENGTH), solid)
+        self.meshcat.SetTransform(f"{path}/pin/stem", RigidTransform([0.0, 0.0, GHOST_PIN_LENGTH / 2]))
+        self.meshcat.SetObject(f"{path}/pin/head", Sphere(0.03), solid)
+        self.meshcat.SetTransform(f"{path}/pin/head", RigidTransform([0.0, 0.0, GHOST_PIN_LENGTH]))
+        self.meshcat.SetTransform(f"{path}/pin", X_WB @ RigidTransform([0.0, 0.0, top]))
+        return path
+
     def tcp_positions(self, solution: Solution) -> np.ndarray:
         """p_WT [m] at every sample of the solution, shape (3, N)."""
         from drake_bpo.robot import robot_spec
@@ -255,14 +306,7 @@ class Viewer:
         Raises:
             InputError: when the file cannot be written.
         """
-        path = Path(path)
-        html = self.meshcat.StaticHtml()
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(html, encoding="utf-8")
-        except OSError as e:
-            raise InputError(path, "", f"cannot write: {e.strerror or e}") from None
-        return path
+        return write_page(path, self.meshcat.StaticHtml())
 
     def set_default_camera(self) -> None:
         """Look at the task from the front right, above, far enough to see goals, obstacles and the
@@ -292,11 +336,15 @@ class Viewer:
             path = f"{PATHS['obstacles']}/{_name(inspector.GetName(gid))}"
             self._set_geometry(inspector, gid, path)
 
-    def _set_geometry(self, inspector, gid, path: str) -> None:
+    def _set_geometry(self, inspector, gid, path: str, rgba: Any = None) -> None:
+        """One geometry at ``path``, in its illustration colour or in ``rgba`` (4 numbers)."""
         from pydrake.geometry import Rgba
 
-        props = inspector.GetIllustrationProperties(gid)
-        rgba = props.GetPropertyOrDefault("phong", "diffuse", Rgba(0.9, 0.9, 0.9, 1.0))
+        if rgba is None:
+            props = inspector.GetIllustrationProperties(gid)
+            rgba = props.GetPropertyOrDefault("phong", "diffuse", Rgba(0.9, 0.9, 0.9, 1.0))
+        else:
+            rgba = _rgba(rgba)
         self.meshcat.SetObject(path, inspector.GetShape(gid), rgba)
         self.meshcat.SetTransform(path, inspector.GetPoseInFrame(gid))
 

@@ -289,4 +289,7 @@ def solve_cli(args) -> int:
           f"after {best_row['cpu_time']:.1f} s CPU; base at ({xyz}) m")
     print(f"first success after {first['cpu_time']:.2f} s CPU; validator: {'valid' if report.valid else 'INVALID'}")
     print(f"wrote {out / 'solution.json'}, {out / 'trace.csv'}, {out / 'run.json'}")
+    if getattr(args, "report", False):  # solve --report: the report page, from the files just written
+        from drake_bpo.report_page import write_report
+        print(f"wrote {write_report(out, task=task)}")
     return 0 if report.valid else 1
