@@ -306,6 +306,10 @@ def solve_cli(args) -> int:
     (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
     extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
     print(f"wrote {out / 'solution.json'}{extra}, {out / 'trace.csv'}, {out / 'run.json'}")
+    if getattr(args, "report", False):  # solve --report: the report page, from the files just written
+        from drake_bpo.report_page import write_report
+
+        print(f"wrote {write_report(out, task=task)}")
     return 0 if report.valid else 1
 
 
