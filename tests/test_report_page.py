@@ -1,8 +1,9 @@
 """The report page of a solve folder (drake_bpo.report_page, ``drake-bpo view FOLDER``): built from a real
-``drake-bpo solve`` run on the bundled example task, with the alternatives' ``placements`` added to its
-run.json from real evaluations (the alternatives feature of solve is not on this branch yet), then read
-back: self-contained, the table's numbers those of run.json, the plot, the ghost bases, the errors, and
-the page as headless Chromium renders it."""
+``drake-bpo solve --report`` run on the bundled example task (its own placements), and from a copy whose
+``placements`` are rebuilt from real evaluations to cover what a short run may not give (a turned base,
+a placement without robustness), then read back: self-contained, the table's numbers those of run.json,
+the plot, the ghost bases, a folder of an older solve without placements, the errors, and the page as
+headless Chromium renders it."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def solved(tmp_path_factory) -> Path:
     """A real solve folder: ``drake-bpo solve --report`` on the bundled example task, random search, 4 s CPU."""
     out = tmp_path_factory.mktemp("solve") / "run"
     assert main(["solve", "--optimizer", "random", "--budget", BUDGET, "--seed", "1", "--out", str(out),
-                 "--no-progress", "--report"]) == 0
+                 "--no-progress", "--report", "--robust-samples", str(ERROR_SAMPLES)]) == 0
     assert (out / REPORT_FILE).is_file()  # solve --report
     return out
 
@@ -363,10 +364,29 @@ def test_ghost_base_stands_at_its_pose():
     assert poses[f"{path}/pin"] == pytest.approx(X_top.GetAsMatrix4(), abs=1e-12)
 
 
+def test_the_solve_reports_its_own_placements(solved):
+    """``solve --report``: the page's table is the placements solve wrote into run.json."""
+    run = json.loads((solved / "run.json").read_text())
+    rows = _parse((solved / REPORT_FILE).read_text(encoding="utf-8")).rows
+    assert len(rows) == len(run["placements"]) == run["top"]["found"] >= 1
+    for row, p in zip(rows, run["placements"]):
+        assert row["rank"] == str(p["rank"]) and row["solution"] == p["solution"]
+        assert float(row["cost_s"]) == pytest.approx(p["cost_s"], abs=5e-4)
+        assert _numbers(row["feasible"])[:2] == [p["robustness"]["feasible"], ERROR_SAMPLES]
+
+
 def test_folder_without_placements(solved, tmp_path):
-    """A folder of today's solve: one row from best_cost_s and valid, at solution.json's base, no ghosts."""
+    """A folder of an older solve (run.json without placements): one row from best_cost_s and valid, at
+    solution.json's base, no ghosts."""
     from drake_bpo.solution import load_solution
 
+    old = tmp_path / "old"
+    shutil.copytree(solved, old)
+    run = json.loads((old / "run.json").read_text())
+    for key in ("placements", "top", "objective", "robust_objective", "best_score_s"):
+        run.pop(key, None)
+    (old / "run.json").write_text(json.dumps(run, indent=2) + "\n")
+    solved = old
     out = write_report(solved, tmp_path / "sub" / "page.html")
     assert out == tmp_path / "sub" / "page.html"
     run = json.loads((solved / "run.json").read_text())
