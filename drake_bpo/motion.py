@@ -27,6 +27,15 @@ the first → … → the last) is collision-free and as fast as possible:
 5. **Last resorts.** The 2π-shifted versions in J1–J3 of the nodes of the best tour by the bound (the
    other way round at the base, shoulder or elbow often clears the robot's own links), straight only;
    then KTO from the straight line for up to ``max_kto`` edges.
+6. **Rescue.** When all of that failed: up to ``rescue_repairs`` more via searches, on colliding edges
+   none was tried on, one tour at a time (:meth:`MotionPlanner.complete`): the best tour under the
+   current costs has each of its colliding edges repaired in turn and is taken as soon as all are
+   usable, the next best only after a repair failed. Step 4 instead searches again after every repair,
+   and since a via path costs more than the straight bound, the next best tour is often another
+   posture combination: in the 50 motion failures of ``studies/bench_solver.py`` under the 12 mm
+   planning margin, 250 of their 600 via searches found a via and yet no tour was completed (95% of
+   the straight edges checked collide; ``studies/motion_failures.py``). The rescue runs only after
+   every step above has failed, so a base pose they solve keeps its tour exactly.
 
 Every choice is deterministic (ties go to the lower index; via samples come from a generator seeded by
 the caller, see ``drake_bpo.solver``), so a base pose always gets the same tour.
@@ -34,7 +43,9 @@ the caller, see ``drake_bpo.solver``), so a base pose always gets the same tour.
 What the search costs: with N nodes per goal and n goals, the bound of all edges is O(n² N²) straight-line
 times (vectorized), and one exact order O(n N³) (about 0.1 ms for N = 40, n = 5); a free order multiplies
 that by the orders actually solved (a few, at most (n−1)!/2) and each colliding edge found reruns the
-search. ``studies/bench_cost.py`` prints the stage's time for 3, 5 and 10 goals.
+search. ``studies/bench_cost.py`` prints the stage's time for 3, 5 and 10 goals. The repairs dominate a
+failing search: ~0.1 s per via search that finds nothing (200 samples and the two-via search), so the
+counts (``max_repairs`` + ``rescue_repairs`` via searches, ``max_kto`` KTO solves) bound it.
 
 A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
 timed rest-to-rest by ``drake_bpo.timing``.
@@ -68,7 +79,11 @@ class MotionOptions:
 
     Attributes:
         max_repairs: colliding edges that get a via search, per base pose.
-        max_kto: colliding edges that get KTO from the straight line (the last resort), per base pose.
+        max_kto: colliding edges that get KTO from the straight line, per base pose.
+        rescue_repairs: colliding edges that get a via search after every step above has failed (the
+            rescue, the last resort), per base pose; edges whose via search or KTO failed before are
+            not tried again. 0 turns it off. Measured on the 50 motion failures of bench_solver under
+            the 12 mm planning margin: 41 rescued (median 3.8 s CPU per evaluation, from 2.8 s).
         exact_order_goals: with a free goal order, every cyclic order is searched up to this many goals.
         kto_control_points: control points of a KTO segment.
         kto_clearance_samples: normalized times at which KTO constrains the clearance.
@@ -89,11 +104,14 @@ class MotionOptions:
             counts above bound the work; a limit that binds makes the result depend on the machine's
             speed (at 2 s, the default until 2026-12-16, the same base of hard 7 cost 20.14 s, 18.73 s
             or failed, as the limit cut through its via repairs; measured: motion searches that fail
-            end by the counts after 2.3-4.7 s of CPU).
+            end by the counts after 2.3-4.7 s of CPU, with the rescue: evaluations of the 9 bench
+            failures it does not save take 4.5-6.1 s of CPU, median 5.5 s, and one heavy scene hits
+            the 10 s ``timeout``; ``studies/motion_failures.py``).
     """
 
     max_repairs: int = 12
     max_kto: int = 3
+    rescue_repairs: int = 24
     exact_order_goals: int = 7
     kto_control_points: int = 10
     kto_clearance_samples: int = 24
@@ -506,6 +524,37 @@ class MotionPlanner:
                 return tour
         return None
 
+    def complete(self, graph: TourGraph, book: EdgeBook, repair, stop: float) -> Tour | None:
+        """A tour whose every edge is free or repaired, one tour at a time: take the best tour under the
+        current costs, check every edge of it, repair its colliding edges in turn and return it as soon
+        as all are usable (at its new cost); after a failed repair, search again. Unlike
+        :meth:`search`, which re-ranks after each repair (a repaired edge costs more, so the next best
+        tour is often another one), this finishes the tour it has begun: fewer repairs per tour found,
+        but not the best tour. None at ``stop`` or when no tour is left."""
+        usable = (Edge.FREE, Edge.VIA, Edge.KTO)
+        while time.process_time() <= stop:
+            tour = graph.best_tour()
+            if tour is None:
+                return None
+            edges = tour.edges()
+            for fine in (False, True):
+                for e in edges:
+                    book.check(*e, coarse=not fine)
+            for a, i, b, j in edges:
+                if time.process_time() > stop:
+                    return None
+                rec = book.record(a, i, b, j)
+                if rec.state in usable:
+                    continue
+                cost = repair(a, i, b, j, rec)
+                graph.set_cost(a, i, b, j, cost)
+                if not math.isfinite(cost):
+                    break
+            else:
+                cost = sum(float(graph.cost(a, b)[i, j]) for a, i, b, j in edges)
+                return Tour(cost, tour.order, tour.nodes)
+        return None
+
     def plan(self, X_WB: RigidTransform | None, solutions: list[list[np.ndarray]], rng: np.random.Generator,
              deadline: float | None = None, free_order: bool = False) -> MotionResult:
         """Choose the goal order (when ``free_order``), one configuration per goal and collision-free
@@ -589,6 +638,13 @@ class MotionPlanner:
         reopen((Edge.COLLIDING, Edge.NO_VIA))
         if (found := self.search(graph, book, kto, stop)) is not None:
             return result(found)
+        if opt.rescue_repairs > 0 and time.process_time() < stop:
+            # The rescue: more via searches, for colliding edges no via search has been tried on yet
+            # (the steps above ran exactly as without it, so every tour they find is unchanged).
+            budget["vias"] = opt.rescue_repairs
+            reopen((Edge.COLLIDING,))
+            if (found := self.complete(graph, book, via, stop)) is not None:
+                return result(found)
         if time.process_time() > stop:
             return result(None, "motion time limit")
         return result(None, "no collision-free motion found")

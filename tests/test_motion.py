@@ -180,3 +180,50 @@ def test_a_configuration_fcl_cannot_check_counts_as_colliding():
     assert scene.collision_free(X_WB, q) is False
     assert scene.min_distance(X_WB, q) == -np.inf
     assert scene.edge_free(X_WB, q, q + 0.01) is False
+
+
+#: A base of task 66 where the cascade finds no motion under the 12 mm planning margin: the 38th
+#: uniform sample of ``studies/bench_solver.py`` (seed 2024), recovered by ``studies/motion_failures.py``.
+TASK66_NO_CASCADE = [0.0935168611754742, 0.3028184711227888, -0.5008551223107147]
+#: A base of task 66 whose tour the cascade finds with via repairs (sample 15; cycle 11.50 s).
+TASK66_VIAS = [0.44839635075083506, 0.5754667139304159, 0.3061023280313562]
+
+
+@pytest.fixture(scope="module")
+def task66_solvers():
+    """(task, solver without the rescue, solver with the defaults) on task 66 of the tuning set."""
+    from dataclasses import replace
+
+    from drake_bpo.solver import SolverOptions
+
+    task = load_task(SIMPLE / "66.json")
+    base = SolverOptions()
+    without = TaskSolver(task, options=replace(base, motion=replace(base.motion, rescue_repairs=0)))
+    return task, without, TaskSolver(task)
+
+
+@needs_bpo24
+def test_the_rescue_completes_a_tour_where_the_cascade_fails(task66_solvers):
+    """The cascade's via searches repair edges of many posture combinations but complete none; the
+    rescue finishes one tour, and it passes the validator at the 1 cm margin."""
+    task, without, solver = task66_solvers
+    X_WB = RigidTransform(TASK66_NO_CASCADE)
+    before = without.evaluate(X_WB)
+    assert before.stage == "motion" and before.reason == "no collision-free motion found"
+    r = solver.evaluate(X_WB)
+    assert r.success, (r.stage, r.reason)
+    assert set(r.motion_methods) - {"straight"}
+    report = validate(task, r.to_solution(solver))
+    assert report.valid, report.reasons
+    again = solver.evaluate(X_WB)  # deterministic
+    assert again.cost == r.cost and np.array_equal(again.trajectory.q, r.trajectory.q)
+
+
+@needs_bpo24
+def test_the_rescue_leaves_tours_the_cascade_finds_unchanged(task66_solvers):
+    _, without, solver = task66_solvers
+    X_WB = RigidTransform(TASK66_VIAS)
+    a, b = without.evaluate(X_WB), solver.evaluate(X_WB)
+    assert a.success and b.success and a.motion_methods == b.motion_methods
+    assert abs(a.cost - 11.50) < 1e-9 and a.cost == b.cost
+    np.testing.assert_array_equal(a.trajectory.q, b.trajectory.q)

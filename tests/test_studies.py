@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from drake_bpo.generate import example_task_path
+from tests.conftest import SIMPLE, needs_bpo24
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
@@ -60,3 +61,23 @@ def test_bench_verdicts_reads_solutions_and_finds_their_tasks(tmp_path):
     (row,) = verdicts(files)
     assert task_file_for(row["task"]) == example_task_path()
     assert row["valid"] is True and row["valid_contact"] is True, row
+
+
+@needs_bpo24
+def test_motion_failures_replays_bench_solvers_draws():
+    """One draw per row, tasks in CSV order, each from its own basePlacement box: the bases
+    bench_solver evaluated."""
+    import numpy as np
+
+    from drake_bpo.task import load_task
+    from motion_failures import replay_bases, success_sample
+
+    df = pd.DataFrame({"task": [0, 0, 1], "sample": [0, 1, 0], "stage": ["done", "motion", "done"],
+                       "motion": ["straight:3", None, "straight:2;via:1"]})
+    rng = np.random.default_rng(2024)
+    expected = []
+    for t, n in ((0, 2), (1, 1)):
+        lo, hi = load_task(SIMPLE / f"{t}.json").base.position_bounds()
+        expected += [rng.uniform(lo, hi) for _ in range(n)]
+    np.testing.assert_array_equal(np.array(replay_bases(df)), np.array(expected))
+    assert list(success_sample(df, 2).index) == [0, 2]  # one repaired success, one straight
