@@ -163,7 +163,9 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
     cycle times ``cost_median_s``, ``cost_p90_s``, ``cost_worst_s`` (None when none is feasible);
     ``unchanged_survived`` of them accept the solution's unchanged trajectory (see the module doc), and
     ``unchanged_failures`` counts the perturbed bases failing per kind (:func:`failure_kind`);
-    ``cpu_s`` the CPU time [s] it all took.
+    ``unchanged_goal_miss_median_mm`` and ``..._worst_mm`` [mm]: over the perturbed bases, the median
+    and the largest of the unchanged trajectory's worst goal miss (:func:`goal_miss`: how far a robot
+    that nobody re-teaches puts its tool from the goals); ``cpu_s`` the CPU time [s] it all took.
     """
     from drake_bpo.solver import TaskSolver
     from drake_bpo.validate import validate
@@ -175,11 +177,14 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
     error = MountingError(position_error, angle_error)
     t0 = time.process_time()
     solver = solver if solver is not None else TaskSolver(task)
+    at_goals = tcp_at_goals(task, solution, solver)
     costs: list[float] = []
+    misses: list[float] = []
     survived = 0
     failures: dict[str, int] = {}
     for X_err in error.offsets(int(samples), seed):
         X_WB = perturb(solution.X_WB, X_err)
+        misses.append(goal_miss(solution.X_WB, X_WB, at_goals))
         result = solver.evaluate(X_WB, check_base_box=False)
         if result.success:
             costs.append(float(result.cost))
@@ -193,7 +198,31 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
             "cost_median_s": median, "cost_p90_s": p90, "cost_worst_s": worst,
             "unchanged_margin_m": float(margin), "unchanged_survived": survived,
             "unchanged_share": survived / samples, "unchanged_failures": failures,
+            "unchanged_goal_miss_median_mm": 1e3 * float(np.median(misses)) if misses else None,
+            "unchanged_goal_miss_worst_mm": 1e3 * float(np.max(misses)) if misses else None,
             "cpu_s": time.process_time() - t0}
+
+
+def tcp_at_goals(task, solution, solver) -> list[tuple[RigidTransform, RigidTransform]]:
+    """(X_WG, X_WT) per goal the solution visits: the goal pose, and the TCP pose at its goal2time sample
+    (world frame; the base at the solution's X_WB)."""
+    t = np.asarray(solution.t, float)
+    out = []
+    for g in task.ordered_goals():
+        if g.id not in solution.goal2time:
+            continue
+        k = int(np.argmin(np.abs(t - float(solution.goal2time[g.id]))))
+        out.append((g.X_WG, solver.scene.tcp_pose(solution.X_WB, np.asarray(solution.q[k], float))))
+    return out
+
+
+def goal_miss(X_WB: RigidTransform, X_WB_moved: RigidTransform, at_goals) -> float:
+    """The largest distance [m] between a goal's position and the TCP of the unchanged trajectory when
+    the base stands at X_WB_moved instead of X_WB: the arm's joint values are the same, so the TCP moves
+    with the base, X_WT' = X_WB' · X_WB⁻¹ · X_WT."""
+    X_moved = X_WB_moved @ X_WB.inverse()
+    return max((float(np.linalg.norm((X_moved @ X_WT).translation() - X_WG.translation()))
+                for X_WG, X_WT in at_goals), default=0.0)
 
 
 def robustness_text(rob: dict[str, Any]) -> str:
@@ -206,6 +235,9 @@ def robustness_text(rob: dict[str, Any]) -> str:
     why = ", ".join(f"{k} {v}" for k, v in sorted(rob["unchanged_failures"].items()))
     tail = (f"unchanged trajectory survives {rob['unchanged_survived']}/{n} "
             f"(margin {1e3 * rob['unchanged_margin_m']:.1f} mm)" + (f"; failing: {why}" if why else ""))
+    if rob.get("unchanged_goal_miss_median_mm") is not None:
+        tail += (f"; its tool misses the goals by {rob['unchanged_goal_miss_median_mm']:.1f} mm (median), "
+                 f"{rob['unchanged_goal_miss_worst_mm']:.1f} mm (worst)")
     return f"{head}; {tail}"
 
 

@@ -430,6 +430,9 @@ def _cells(p: Placement) -> dict[str, tuple[str, bool]]:
     failures = r.get("unchanged_failures") or {}
     if failures and unchanged != NOT_EVALUATED:
         unchanged += "<br><small>" + _e(", ".join(f"{k} {v}" for k, v in failures.items())) + "</small>"
+    if r.get("unchanged_goal_miss_median_mm") is not None and unchanged != NOT_EVALUATED:
+        unchanged += (f"<br><small>tool off the goals by {r['unchanged_goal_miss_median_mm']:.1f} mm median, "
+                      f"{r['unchanged_goal_miss_worst_mm']:.1f} mm worst</small>")
     return {
         "rank": (str(p.rank), True),
         "shown_as": (f'<span class="nowrap">{shown}</span>', False),
@@ -588,7 +591,9 @@ def _robustness_text(placements: list[Placement]) -> str:
                "collision-free cycle through every goal. <b>Cycle time under error</b>: the median, 90th percentile "
                "and worst cycle time of those re-planned cycles. <b>Unchanged trajectory survives</b>: at how many of "
                "them the trajectory planned for the exact base, run unchanged, still passes the check with that "
-               "clearance margin; what failed otherwise is counted by kind under the count. "
+               "clearance margin; what failed otherwise is counted by kind under the count, and how far the tool of "
+               "that unchanged trajectory ends up from the goals (the median and the worst over the moved bases of "
+               "its largest miss) says how much re-teaching the cell would need. "
                f"{NOT_EVALUATED} under error: not evaluated, or no moved base was feasible.</p>")
     not_done = [p.rank for p in placements if not p.robustness]
     if not_done:

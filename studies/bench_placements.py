@@ -128,9 +128,11 @@ def robustness_figures(runs: list[dict]) -> str:
             kinds[k] = kinds.get(k, 0) + n
     worst = _median([(b["cost_worst_s"] - c) / c * 100 for c, b in robs if b["cost_worst_s"] is not None])
     p90 = _median([b["cost_p90_s"] - b["cost_median_s"] for _, b in robs if b["cost_p90_s"] is not None])
+    miss = _median([b["unchanged_goal_miss_median_mm"] for _, b in robs if b.get("unchanged_goal_miss_median_mm") is not None])
     return (f"best base over {len(robs)} tasks: feasible share median {100 * feasible:.0f}%; unchanged trajectory "
             f"survives every error on {all_survive}/{len(robs)} tasks (median share {100 * survive:.0f}%; failures "
-            f"{', '.join(f'{k} {n}' for k, n in sorted(kinds.items())) or 'none'}); cycle time worst vs nominal "
+            f"{', '.join(f'{k} {n}' for k, n in sorted(kinds.items())) or 'none'}; its tool off the goals by "
+            f"{miss:.1f} mm, median over tasks of the median); cycle time worst vs nominal "
             f"median +{worst:.1f}%, p90 - median {p90:.3f} s")
 
 

@@ -136,14 +136,19 @@ def test_the_robustness_dict_is_consistent(solved):
         failed = 3 - rob["unchanged_survived"]
         assert all(0 < n <= failed for n in rob["unchanged_failures"].values())
         assert (failed == 0) == (not rob["unchanged_failures"])
-        # A 1 cm error moves the TCP beyond the goals' 1 mm tolerance: the unchanged trajectory misses.
+        # A 1 cm error moves the TCP beyond the goals' 1 mm tolerance: the unchanged trajectory misses,
+        # by at least the smallest position error's effect and at most what a 1 cm shift plus a 1 deg
+        # turn (each axis) at the arm's reach can do.
         assert rob["unchanged_failures"].get("goal") == 3
+        assert 1.0 < rob["unchanged_goal_miss_median_mm"] <= rob["unchanged_goal_miss_worst_mm"]
+        assert rob["unchanged_goal_miss_worst_mm"] < 1e3 * (0.01 * math.sqrt(3) + math.radians(1.0) * math.sqrt(3) * 1.5)
 
 
 def test_zero_mounting_error_keeps_a_valid_solution_feasible_and_its_trajectory_working(solved, task, solver):
     sol = load_solution(solved / "solution.json")
     rob = robustness(task, sol, solver, samples=3, position_error=0.0, angle_error=0.0, seed=5)
     assert rob["feasible_share"] == 1.0 and rob["unchanged_share"] == 1.0 and rob["unchanged_failures"] == {}
+    assert rob["unchanged_goal_miss_worst_mm"] <= math.sqrt(3) + 1e-9  # inside the ±1 mm per axis, as validated
     assert abs(rob["cost_worst_s"] - sol.cost) <= 1e-6 and abs(rob["cost_median_s"] - sol.cost) <= 1e-6
 
 
