@@ -341,21 +341,40 @@ class RobustnessSettings:
 
 @dataclass
 class Placement:
-    """One reported base of a run (an entry of run.json's ``placements``, see :meth:`to_json`)."""
+    """One reported base of a run: an entry of run.json's ``placements`` (:meth:`to_json`; read back,
+    checked, by ``drake_bpo.report_page``).
+
+    Attributes:
+        rank: 1 the best.
+        cost_s: cycle time [s]; score_s: what the placements are ranked by [s] (the cycle time, or the
+            robust score; None in a folder that does not state it).
+        eval: the trace row that found it (None: not stated).
+        base_params: the optimizer's parameters; base_xyz_m: the base position p_WB [m];
+            base_rotvec_rad: its rotation R_WB as an axis-angle vector [rad].
+        gap_s: cycle time minus the best's [s]; gap_pct: the same in % of the best's.
+        solution: its solution file, relative to the run's folder (None: its re-evaluation failed).
+        valid: the validator's verdict (None: not stated); invalid_reasons: why not.
+        robustness: the :func:`robustness` record, or None when not evaluated.
+    """
 
     rank: int
     cost_s: float
-    score_s: float
-    eval: int
+    score_s: float | None
+    eval: int | None
     base_params: list[float]
     base_xyz_m: list[float]
     base_rotvec_rad: list[float]
     gap_s: float = 0.0
     gap_pct: float = 0.0
     solution: str | None = None
-    valid: bool = False
+    valid: bool | None = False
     invalid_reasons: list[str] = field(default_factory=list)
     robustness: dict[str, Any] | None = None
+
+    @property
+    def rotated(self) -> bool:
+        """True when the base is turned away from the world's orientation."""
+        return bool(np.linalg.norm(self.base_rotvec_rad) > 1e-9)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

@@ -33,13 +33,14 @@ import html
 import io
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drake_bpo.errors import InputError
+from drake_bpo.placements import Placement
 
 if TYPE_CHECKING:  # pragma: no cover
     from drake_bpo.solution import Solution
@@ -74,41 +75,6 @@ NOT_EVALUATED = "–"
 
 
 # ---- what the folder holds --------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Placement:
-    """One base placement of a run, as run.json's ``placements[i]`` states it.
-
-    Attributes:
-        rank: 1 the best.
-        cost_s: cycle time [s].
-        score_s: what the placements are ranked by [s] (the cycle time, or the robust score); None if not stated.
-        eval: the trace row (``eval``) that found it; None if not stated.
-        xyz: base position [m], shape (3,).
-        rotvec: base rotation as an axis-angle vector [rad], shape (3,).
-        gap_s: cycle time minus the best's [s]; gap_pct: the same in % of the best's.
-        solution: its solution file, relative to the folder.
-        valid: the validator's verdict (None: not stated); invalid_reasons: why not.
-        robustness: run.json's robustness record, or None when not evaluated.
-    """
-
-    rank: int
-    cost_s: float
-    score_s: float | None
-    eval: int | None
-    xyz: np.ndarray
-    rotvec: np.ndarray
-    gap_s: float
-    gap_pct: float
-    solution: str
-    valid: bool | None
-    invalid_reasons: list[str] = field(default_factory=list)
-    robustness: dict | None = None
-
-    @property
-    def rotated(self) -> bool:
-        return bool(np.linalg.norm(self.rotvec) > 1e-9)
-
-
 @dataclass
 class SolveFolder:
     """Everything the page shows, read and checked: the run record, its placements (rank order), the
@@ -210,12 +176,13 @@ def _placements(value: Any, run_json: Path, folder: Path) -> list[Placement]:
             expect_dict(robustness, join(path, "robustness"), src)
         best = out[0].cost_s if out else cost
         gap = number("gap_s", default=cost - best)
+        xyz = expect_vector(get(d, "base_xyz_m", path, src), join(path, "base_xyz_m"), src, length=3).tolist()
+        rotvec = expect_vector(get(d, "base_rotvec_rad", path, src, [0.0, 0.0, 0.0]),
+                               join(path, "base_rotvec_rad"), src, length=3).tolist()
         out.append(Placement(
             rank=i + 1, cost_s=cost, score_s=number("score_s"),
             eval=None if number("eval") is None else int(number("eval")),
-            xyz=expect_vector(get(d, "base_xyz_m", path, src), join(path, "base_xyz_m"), src, length=3),
-            rotvec=expect_vector(get(d, "base_rotvec_rad", path, src, [0.0, 0.0, 0.0]),
-                                 join(path, "base_rotvec_rad"), src, length=3),
+            base_params=list(d.get("base_params") or xyz + rotvec), base_xyz_m=xyz, base_rotvec_rad=rotvec,
             gap_s=gap, gap_pct=number("gap_pct", default=100.0 * gap / best),
             solution=solution, valid=valid,
             invalid_reasons=expect_str_list(get(d, "invalid_reasons", path, src, []), join(path, "invalid_reasons"),
@@ -233,8 +200,9 @@ def _single_placement(run: dict, run_json: Path, best: Solution) -> Placement:
     cost = expect_number(get(run, "best_cost_s", "", src), "best_cost_s", src, positive=True)
     evaluation = run.get("best_eval")
     valid = run.get("valid")
+    xyz, rotvec = best.X_WB.translation().tolist(), rotation_to_rotvec(best.X_WB.rotation()).tolist()
     return Placement(rank=1, cost_s=cost, score_s=None, eval=evaluation if isinstance(evaluation, int) else None,
-                     xyz=best.X_WB.translation().copy(), rotvec=rotation_to_rotvec(best.X_WB.rotation()),
+                     base_params=list(run.get("base_params") or xyz + rotvec), base_xyz_m=xyz, base_rotvec_rad=rotvec,
                      gap_s=0.0, gap_pct=0.0, solution="solution.json",
                      valid=valid if isinstance(valid, bool) else None,
                      invalid_reasons=[str(r) for r in run.get("invalid_reasons") or []])
@@ -311,7 +279,7 @@ def scene_html(data: SolveFolder, *, port: int | None = 0) -> str:
     viewer = Viewer(data.task, meshcat=new_meshcat(port, quiet=True))
     viewer.show_solution(data.best, file=data.folder / data.placements[0].solution)
     for p in data.placements[1:]:
-        viewer.show_ghost_base(pose_from_xyz_rotvec([*p.xyz, *p.rotvec]), ghost_label(p.rank), ghost_rgba(p.rank))
+        viewer.show_ghost_base(pose_from_xyz_rotvec([*p.base_xyz_m, *p.base_rotvec_rad]), ghost_label(p.rank), ghost_rgba(p.rank))
     return viewer.meshcat.StaticHtml()
 
 
@@ -440,8 +408,8 @@ def _cells(p: Placement) -> dict[str, tuple[str, bool]]:
         "score_s": (_fmt_s(p.score_s), True),
         "gap_s": (_fmt_s(p.gap_s), True),
         "gap_pct": (f"{p.gap_pct:.1f}", True),
-        "base_xyz_m": (", ".join(f"{v:.3f}" for v in p.xyz), True),
-        "base_rotvec_deg": (", ".join(f"{math.degrees(v):.1f}" for v in p.rotvec), True),
+        "base_xyz_m": (", ".join(f"{v:.3f}" for v in p.base_xyz_m), True),
+        "base_rotvec_deg": (", ".join(f"{math.degrees(v):.1f}" for v in p.base_rotvec_rad), True),
         "valid": ({True: "yes", False: "NO", None: NOT_EVALUATED}[p.valid], False),
         "feasible": (_share(r.get("feasible"), r.get("samples"), r.get("feasible_share")), True),
         "cost_median_s": (_fmt_s(r.get("cost_median_s")), True),
