@@ -417,6 +417,21 @@ class EdgeBook:
         return rec
 
 
+#: the states of an edge a tour may use
+USABLE = (Edge.FREE, Edge.VIA, Edge.KTO)
+
+
+def _check_edges(book: EdgeBook, edges: list[tuple[int, int, int, int]], *, stop_at_collision: bool) -> None:
+    """Check a tour's edges: the coarse pass on every edge first (cheap, and certain when it finds a
+    collision), then the full check; ``stop_at_collision`` skips the full check when the coarse pass
+    found a colliding edge."""
+    for fine in (False, True):
+        for e in edges:
+            book.check(*e, coarse=not fine)
+        if stop_at_collision and any(book.record(*e).state is Edge.COLLIDING for e in edges):
+            break
+
+
 def _reverse_piece(p: Piece) -> Piece:
     """The same piece travelled backwards (a clamped uniform B-spline reversed exactly)."""
     if p.path is None:
@@ -495,25 +510,19 @@ class MotionPlanner:
         costs, check its unchecked edges, hand each colliding one to ``repair(a, i, b, j, record)``
         (which sets the record and returns the edge's new cost, inf when it cannot be used), and repeat
         until the best tour's edges are all usable. None at ``stop`` or when no tour is left."""
-        usable = (Edge.FREE, Edge.VIA, Edge.KTO)
         while time.process_time() <= stop:
             tour = graph.best_tour()
             if tour is None:
                 return None
             edges = tour.edges()
-            # the coarse pass on every edge first (cheap, and certain when it finds a collision), the
-            # full check only for a tour that passes it
-            for fine in (False, True):
-                for e in edges:
-                    book.check(*e, coarse=not fine)
-                if any(book.record(*e).state is Edge.COLLIDING for e in edges):
-                    break
+            # the full check only for a tour that passes the coarse pass
+            _check_edges(book, edges, stop_at_collision=True)
             changed = False
             for a, i, b, j in edges:
                 if time.process_time() > stop:
                     return None
                 rec = book.record(a, i, b, j)
-                if rec.state in usable or rec.state is Edge.SCREENED:
+                if rec.state in USABLE or rec.state is Edge.SCREENED:
                     continue
                 cost = repair(a, i, b, j, rec)
                 graph.set_cost(a, i, b, j, cost)
@@ -531,20 +540,17 @@ class MotionPlanner:
         :meth:`search`, which re-ranks after each repair (a repaired edge costs more, so the next best
         tour is often another one), this finishes the tour it has begun: fewer repairs per tour found,
         but not the best tour. None at ``stop`` or when no tour is left."""
-        usable = (Edge.FREE, Edge.VIA, Edge.KTO)
         while time.process_time() <= stop:
             tour = graph.best_tour()
             if tour is None:
                 return None
             edges = tour.edges()
-            for fine in (False, True):
-                for e in edges:
-                    book.check(*e, coarse=not fine)
+            _check_edges(book, edges, stop_at_collision=False)
             for a, i, b, j in edges:
                 if time.process_time() > stop:
                     return None
                 rec = book.record(a, i, b, j)
-                if rec.state in usable:
+                if rec.state in USABLE:
                     continue
                 cost = repair(a, i, b, j, rec)
                 graph.set_cost(a, i, b, j, cost)
