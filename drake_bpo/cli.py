@@ -41,7 +41,23 @@ def cmd_inspect(args: argparse.Namespace) -> int:
             bad += 1
             continue
         print(task.summary())
+        if args.reach:
+            print(_reach_report(task))
     return 1 if bad else 0
+
+
+def _reach_report(task) -> str:
+    """``inspect --reach``: the reachability precheck of the solver's scene, one line per goal."""
+    from drake_bpo.meshes import prepare
+    from drake_bpo.optimizers.run import say
+    from drake_bpo.solver import TaskSolver
+
+    task.require_supported()
+    prepare(task, say=say)
+    pc = TaskSolver(task).precheck
+    verdict = ("every goal can be reached by the geometry rigid to the TCP" if pc.feasible else
+               f"{len(pc.unreachable)} goal(s) cannot be reached from any base")
+    return f"reachability ({pc.cpu_time:.2f} s CPU): {verdict}\n{pc.report()}"
 
 
 # ---- robot --------------------------------------------------------------------------------------------
@@ -312,6 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("inspect", help="load tasks and print a summary of each (exit 1 if any is invalid)")
     s.add_argument("tasks", nargs="+", type=Path, metavar="TASK", help="CoBRA task JSON files")
+    s.add_argument("--reach", action="store_true",
+                   help="also the reachability precheck per goal: the clearance of the geometry rigid to the TCP "
+                        "at the goal pose and the best within its tolerance (builds the task's scene)")
     s.set_defaults(func=cmd_inspect)
 
     s = sub.add_parser("prepare", help="decompose the mesh obstacles of tasks into the cache ahead of a study "
@@ -368,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
     s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--no-precheck", action="store_true",
+                   help="search even when the reachability precheck finds a goal that no base can reach (see "
+                        "drake-bpo inspect --reach)")
     s.add_argument("--report", action="store_true", help="also write the report page DIR/report.html (as drake-bpo "
                    "view DIR does)")
     _goal_order_argument(s)

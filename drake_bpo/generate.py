@@ -34,9 +34,9 @@ IK (static torque within limits) solves 98.7 % of simple, 96.8 % of hard and 100
 
 The arm is modelled as a scaled copy of the modrob-gen2 stand-in (``drake_bpo.robot``): with ``reach`` R
 (the largest TCP distance from the reach centre), the reach centre is ``0.1197 R`` above B on the
-vertical J1 axis, and the wrist point (the origin of the last joint, J6, fixed in the TCP frame T at
-``R · (0, -0.02946, -0.08025)``) reaches at most ``0.928 R`` from the reach centre. So a task depends only
-on ``(kind, seed, reach)``.
+vertical J1 axis, and the wrist point (where the axes of J5 and J6 meet, on the tool axis behind the
+gripper, fixed in the TCP frame T at ``R · (0, 0, -0.08027)``) reaches at most ``0.9576 R`` from the
+reach centre. So a task depends only on ``(kind, seed, reach)``.
 
 The hidden base is written into the header's ``notes`` string (``hiddenBase=[x, y, z]``, with kind,
 seed and reach); read it back with :func:`hidden_base` or :func:`generator_info`. As in BPO24, goal
@@ -96,8 +96,8 @@ GOAL_GAP = 0.2
 EDGE_GOAL_GAP = 0.6
 #: The arm as a scaled modrob-gen2 stand-in: fractions of the reach R (see the module docstring).
 CENTER_HEIGHT_FRAC = 0.1197
-WRIST_REACH_FRAC = 0.928
-WRIST_IN_TCP_FRAC = (0.0, -0.02946, -0.08025)
+WRIST_REACH_FRAC = 0.9576
+WRIST_IN_TCP_FRAC = (0.0, 0.0, -0.08027)
 #: A goal's wrist point stays within this fraction of the wrist reach (pose-only IK found a solution
 #: for ~99 % of goals at 0.95; the misses had their wrist point beyond 0.93 of the wrist reach).
 WRIST_MARGIN = 0.9
@@ -186,7 +186,8 @@ class ArmModel:
     Attributes:
         reach: largest TCP distance from the reach centre.
         center_height: height of the reach centre above B on the vertical J1 axis.
-        wrist_reach: largest distance of the wrist point (last joint's origin) from the reach centre.
+        wrist_reach: largest distance of the wrist point (where the last two axes meet) from the reach
+            centre.
         p_TW: the wrist point in the TCP frame T.
     """
 

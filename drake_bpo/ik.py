@@ -46,6 +46,7 @@ TWO_PI = 2.0 * math.pi
 
 
 def _flip(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np.ndarray]:
+    """A flip map of an arm with a spherical-style wrist (J4 rolls about the forearm)."""
     def f(q: np.ndarray) -> np.ndarray:
         q = np.array(q, float)
         if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle
@@ -59,11 +60,47 @@ def _flip(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np
     return f
 
 
+def _flip_parallel(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np.ndarray]:
+    """A flip map of an arm whose J2, J3 and J4 are parallel (a UR-style wrist; J3 and J4 turn the
+    other way from J2, as in the bundled modules, so the tool's pitch is J2 − J3 − J4)."""
+    def f(q: np.ndarray) -> np.ndarray:
+        q = np.array(q, float)
+        if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle, J4 keeps the pitch
+            q[1], q[2], q[3] = q[1] - q[2], -q[2], q[3] + q[2]
+        if shoulder:  # reach over the top: J1 turned by π, J2 to J5 mirrored
+            q[0], q[1], q[2], q[3], q[4] = q[0] + math.pi, -q[1], -q[2], -q[3], -q[4]
+        if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
+            q[3], q[4], q[5] = q[3] + math.pi, -q[4], q[5] + math.pi
+        return q
+    f.__name__ = "+".join(n for n, on in (("shoulder", shoulder), ("elbow", elbow), ("wrist", wrist)) if on)
+    return f
+
+
+def _all_flips(make) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+    return tuple(make(s, e, w) for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
+
+
 #: Approximate maps from one posture of a 6-axis arm (J1 vertical, J2 and J3 parallel, a wrist J4–J6)
 #: to its shoulder, elbow and wrist flips: not exact IK, but starts from which SNOPT lands on the
-#: flipped posture (measured: every flip image found from the first posture in 7 solves).
-POSTURE_FLIPS: tuple[Callable[[np.ndarray], np.ndarray], ...] = tuple(
-    _flip(s, e, w) for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
+#: flipped posture (measured: every flip image found from the first posture in 7 solves), one set per
+#: kind of wrist (:func:`wrist_kind`): ``"spherical"`` (J4 rolls about the forearm) and ``"parallel"``
+#: (J4 parallel to J3, UR-style: the bundled robot).
+POSTURE_FLIPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], ...]] = {
+    "spherical": _all_flips(_flip), "parallel": _all_flips(_flip_parallel)}
+
+
+def wrist_kind(scene: Scene) -> str:
+    """``"parallel"`` when J4's axis is parallel to J3's at q = 0 (a UR-style wrist), else
+    ``"spherical"``; the key of :data:`POSTURE_FLIPS`."""
+    joints = scene.robot.joints
+    if len(joints) < 4:
+        return "spherical"
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    axes = [j.frame_on_parent().CalcPoseInWorld(context).rotation() @ np.asarray(j.revolute_axis(), float)
+            for j in joints[2:4]]
+    return "parallel" if np.linalg.norm(np.cross(axes[0], axes[1])) < 1e-9 else "spherical"
 
 
 def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -102,7 +139,8 @@ class IKOptions:
         starts: fixed diverse starts (see :func:`fixed_starts`) tried, in order, until a first posture
             is found; a goal with no answer from any of them counts as out of IK reach.
         flip_solves: at most this many solves from posture flips per goal (``POSTURE_FLIPS``).
-        flips: use ``POSTURE_FLIPS`` (arms of the default kind); without them every start is tried.
+        flips: use ``POSTURE_FLIPS`` (for the arm's kind of wrist, :func:`wrist_kind`); without them
+            every start is tried.
         clearance_solves: at most this many clearance-program solves per goal (only when no posture
             is clear).
         clearance_share: the clearance program demands the scene's margin plus this [m], so that its
@@ -257,6 +295,7 @@ class GoalIK:
         self._lower, self._upper = lim.q_lower, lim.q_upper
         self._starts = fixed_starts(self.options.starts, lim.q_lower, lim.q_upper)
         self.check_torque = "tau" in scene.task.joint_limits
+        self.flips = POSTURE_FLIPS[wrist_kind(scene)]
 
     def _program(self, i: int, clearance: bool) -> _Program:
         cache = self._clear if clearance else self._pose
@@ -322,7 +361,7 @@ class GoalIK:
         tried: list[np.ndarray] = []
         k = 0
         while self.options.flips and k < len(found) and flip_solves < self.options.flip_solves:
-            for flip in POSTURE_FLIPS:
+            for flip in self.flips:
                 if flip_solves >= self.options.flip_solves or late():
                     return found, solves
                 start = self.canonical(flip(found[k]))

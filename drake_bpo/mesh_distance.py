@@ -56,12 +56,14 @@ class PairDistance:
         other: the other side: an obstacle (``obstacle 'machine'``) or a robot body.
         kind: ``"mesh"`` (robot to a mesh obstacle's triangles), ``"env"`` (robot to another
             obstacle) or ``"self"`` (robot to robot).
+        geometry: the robot side's GeometryId.
     """
 
     distance: float
     body: str
     other: str
     kind: str
+    geometry: object = None
 
     def describe(self) -> str:
         """e.g. ``robot_3_24::24_body is 4.2 mm from obstacle 'machine'`` or ``... penetrates ...``."""
@@ -182,9 +184,11 @@ class MeshDistance:
                 self._obstacle_label[gid] = f"obstacle {scene.task.obstacles[oi].id!r}"
 
     # ---- queries -----------------------------------------------------------------------------------
-    def pairs(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float) -> list[PairDistance]:
+    def pairs(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float,
+              robot: set | None = None) -> list[PairDistance]:
         """Every unfiltered pair closer than ``influence`` [m] at base X_WB (ignored on a fixed-base
         scene) and arm q [rad]: one per robot geometry and mesh (exact), one per other pair (Drake).
+        ``robot``: only the pairs with one of these robot GeometryIds on the robot side.
 
         Raises:
             RuntimeError: Drake's distance query failed (FCL's GJK on a nearly touching pair)."""
@@ -198,18 +202,18 @@ class MeshDistance:
         near: dict[tuple, float] = {}  # (robot gid, mesh key) -> smallest distance to its pieces
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(influence + COVER_SLACK):
             a, b, d = pair.id_A, pair.id_B, float(pair.distance)
-            if a not in self._robot:
+            if a not in self._robot or (robot is not None and a not in robot):
                 a, b = b, a
-            if a not in self._robot:
-                continue  # obstacle-obstacle (never unfiltered; for safety)
+            if a not in self._robot or (robot is not None and a not in robot):
+                continue  # obstacle-obstacle (never unfiltered; for safety), or not asked for
             if b in self._piece_mesh:
                 key = (a, self._piece_mesh[b])
                 near[key] = min(near.get(key, math.inf), d)
             elif d < influence:
                 if b in self._robot:
-                    out.append(PairDistance(d, self._robot[a][2], self._robot[b][2], "self"))
+                    out.append(PairDistance(d, self._robot[a][2], self._robot[b][2], "self", a))
                 else:
-                    out.append(PairDistance(d, self._robot[a][2], self._obstacle_label.get(b, "an obstacle"), "env"))
+                    out.append(PairDistance(d, self._robot[a][2], self._obstacle_label.get(b, "an obstacle"), "env", a))
         request = fcl.DistanceRequest()
         for (gid, mkey), d_pieces in near.items():
             obj, inside_G, label = self._robot[gid]
@@ -220,7 +224,7 @@ class MeshDistance:
             if d <= TOUCH or (d_pieces <= 0.0 and abs(mesh.winding(X_WG @ inside_G)) > 0.5):
                 d = min(PENETRATION, d_pieces)
             if d < influence:
-                out.append(PairDistance(d, label, mesh.label, "mesh"))
+                out.append(PairDistance(d, label, mesh.label, "mesh", gid))
         return out
 
     def closest(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1) -> PairDistance | None:

@@ -272,7 +272,7 @@ class Robot:
             lines.append(f"  {name:30s} [{lim.q_lower[i]:+7.3f}, {lim.q_upper[i]:+7.3f}]   {lim.v_max[i]:6.2f}"
                          f"         {lim.a_max[i]:6.2f}          {lim.tau_max[i]:6.1f}")
         lines += [f"  reach: TCP up to {r.tcp_from_center:.3f} m from the reach centre "
-                  f"({r.center[2]:.3f} m above B on the J1 axis); wrist (J5 origin) up to {r.wrist_from_center:.3f} m",
+                  f"({r.center[2]:.3f} m above B on the J1 axis); wrist point up to {r.wrist_from_center:.3f} m",
                   f"  TCP farthest from the base origin: {r.tcp_from_base:.3f} m; "
                   f"mass {self.mass():.2f} kg"]
         return "\n".join(lines)

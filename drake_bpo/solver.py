@@ -36,6 +36,7 @@ from pydrake.math import RigidTransform
 
 from drake_bpo.ik import GoalIK, IKOptions
 from drake_bpo.motion import MotionOptions, MotionPlanner
+from drake_bpo.reachability import Precheck, precheck
 from drake_bpo.robot import Reach, Robot, RobotSpec, robot_spec
 from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
 from drake_bpo.task import Task
@@ -63,6 +64,10 @@ class SolverOptions:
             samples, which the validator checks, lie between those points. So the planning scene's
             margin is ``margin + margin_slack`` (12 mm by default); ``scene.margin`` is set from them.
         scene: collision-checker settings (edge steps [rad], culling) used while planning.
+        precheck: check once, when the solver is built, whether the geometry rigid to the TCP keeps
+            ``margin + margin_slack`` from the obstacles at some pose within each goal's tolerance
+            (``drake_bpo.reachability``); when it cannot at some goal, every base fails at the reach
+            stage with that reason. False skips the check.
         ik, motion: stage settings.
     """
 
@@ -73,6 +78,7 @@ class SolverOptions:
     margin: float = DEFAULT_MARGIN
     margin_slack: float = 0.002
     scene: SceneOptions = field(default_factory=lambda: SceneOptions(edge_step_size=0.02))
+    precheck: bool = True
     ik: IKOptions = field(default_factory=IKOptions)
     motion: MotionOptions = field(default_factory=MotionOptions)
 
@@ -247,6 +253,10 @@ class TaskSolver:
         self.free_order = self.options.goal_order == "task" and not task.goal_order
         self.torque = "tau" in task.joint_limits
         self._base_bodies = {b.index() for b in self.scene.robot.bodies_per_module[0]}
+        #: the reachability precheck (``drake_bpo.reachability.Precheck``), None when turned off
+        self.precheck: Precheck | None = None
+        if self.options.precheck:
+            self.precheck = precheck(self.scene, self.goals, self.scene.options.margin)
 
     # ---- cheap filters -------------------------------------------------------------------------------
     def reachable(self, X_WB: RigidTransform) -> str:
@@ -270,7 +280,10 @@ class TaskSolver:
 
     def cheap_reject(self, X_WB: RigidTransform) -> str:
         """The reach stage: '' when every goal passes the reach tests from X_WB and the pedestal is
-        clear of obstacles, else the reason (~0.03 ms)."""
+        clear of obstacles, else the reason (~0.03 ms); every base fails here when the precheck found
+        a goal that no base can reach."""
+        if self.precheck is not None and not self.precheck.feasible:
+            return self.precheck.reason()
         why = self.reachable(X_WB)
         if not why and self.task.obstacles and not self.pedestal_free(X_WB):
             why = "the robot's base collides with an obstacle"

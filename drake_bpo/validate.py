@@ -70,7 +70,7 @@ def _first_index(mask: np.ndarray) -> int:
 
 
 def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, edge_step: float = 0.01,
-             max_reasons_per_check: int = 3, check_base_box: bool = True) -> ValidationReport:
+             max_reasons_per_check: int = 3, check_base_box: bool = True, module_set=None) -> ValidationReport:
     """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution.
 
     Args:
@@ -80,6 +80,8 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
         check_base_box: False leaves out the basePlacement check, and only it: the robustness check
             (``drake_bpo.placements``) validates a solution's unchanged trajectory at a base mounted
             slightly off, which may lie outside the box.
+        module_set: the :class:`drake_bpo.robot.ModuleSet` the solution's module order is assembled
+            from (default: the bundled one).
     """
     from drake_bpo.robot import robot_spec
     from drake_bpo.scene import Scene, SceneOptions
@@ -94,7 +96,7 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
     if check_base_box and not task.base.contains(X_WB):
         rep.fail(f"base: base position {np.round(X_WB.translation(), 4).tolist()} m lies outside the basePlacement box")
     try:
-        spec = robot_spec(solution.module_order, source="moduleOrder")
+        spec = robot_spec(solution.module_order, module_set, source="moduleOrder")
     except DrakeBpoError as e:
         rep.fail(f"robot: {e}")
         return rep

@@ -3,40 +3,40 @@
 <robot name="1" xmlns:drake="http://drake.mit.edu">
   <link name="1_proximal">
     <inertial>
-      <origin xyz="0 0 0.005" rpy="0 0 0"/>
-      <mass value="0.11"/>
-      <inertia ixx="4.94266666667e-05" iyy="4.94266666667e-05" izz="9.702e-05" ixy="0" ixz="0" iyz="0"/>
-    </inertial>
-  </link>
-  <link name="1_distal">
-    <inertial>
       <origin xyz="0 0 0.045" rpy="0 0 0"/>
       <mass value="0.99"/>
       <inertia ixx="0.00110484" iyy="0.00110484" izz="0.00087318" ixy="0" ixz="0" iyz="0"/>
     </inertial>
-    <visual name="1_distal_visual_0">
+    <visual name="1_proximal_visual_0">
       <origin xyz="0 0 0.045" rpy="0 0 0"/>
       <geometry><capsule radius="0.042" length="0.006"/></geometry>
-      <material name="1_distal_material"><color rgba="0.15 0.35 0.75 1"/></material>
+      <material name="1_proximal_material"><color rgba="0.15 0.35 0.75 1"/></material>
     </visual>
-    <collision name="1_distal_collision_0">
+    <collision name="1_proximal_collision_0">
       <origin xyz="0 0 0.045" rpy="0 0 0"/>
       <geometry><capsule radius="0.042" length="0.006"/></geometry>
     </collision>
-    <visual name="1_distal_visual_1">
+    <visual name="1_proximal_visual_1">
       <origin xyz="0 0 0.048" rpy="0 0 0"/>
       <geometry><sphere radius="0.042"/></geometry>
-      <material name="1_distal_material"><color rgba="0.15 0.35 0.75 1"/></material>
+      <material name="1_proximal_material"><color rgba="0.15 0.35 0.75 1"/></material>
     </visual>
-    <collision name="1_distal_collision_1">
+    <collision name="1_proximal_collision_1">
       <origin xyz="0 0 0.048" rpy="0 0 0"/>
       <geometry><sphere radius="0.042"/></geometry>
     </collision>
   </link>
+  <link name="1_distal">
+    <inertial>
+      <origin xyz="0 0 -0.005" rpy="0 0 0"/>
+      <mass value="0.11"/>
+      <inertia ixx="4.94266666667e-05" iyy="4.94266666667e-05" izz="9.702e-05" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+  </link>
   <joint name="1_joint" type="revolute">
     <parent link="1_proximal"/>
     <child link="1_distal"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.042 0.048" rpy="1.57079632679 0 3.14159265359"/>
     <axis xyz="0 0 1"/>
     <limit lower="-6.28318530718" upper="6.28318530718" velocity="2.5" effort="40" drake:acceleration="1"/>
   </joint>
@@ -46,5 +46,5 @@
     <actuator name="1_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
   </transmission>
   <frame name="1_c_in" link="1_proximal" xyz="0 0 0" rpy="0 0 0"/>
-  <frame name="1_c_out" link="1_distal" xyz="0 0.042 0.048" rpy="1.57079632679 0 3.14159265359"/>
+  <frame name="1_c_out" link="1_distal" xyz="0 0 0" rpy="0 0 0"/>
 </robot>

@@ -14,10 +14,17 @@ Conventions, shared by every module:
   pointing into the module, along the kinematic chain; an output connector (``*_c_out``, ``105_base``)
   has its z axis pointing out of the module, along the chain. Two modules are joined by welding an
   output connector to the next module's input connector with the identity transform.
-- A joint module's revolute joint sits at its input connector, about the input's z axis. Its output
-  leaves at 90°: the output connector's z axis is the input's +y axis (an "L" module); its y axis is
-  the input's z axis. Three such
-  modules in a row give the yaw-pitch-pitch / roll-pitch-roll structure of a 6-axis arm.
+- A joint module is an "L": its output leaves at 90°, the output connector's z axis is the input's +y
+  axis and its y axis the input's z axis. The large module (2) turns at its input connector, about the
+  input's z axis: J1 yaw, J2 shoulder and J3 elbow (parallel to J2 through link 24's bend). The small
+  module (1) turns at its output connector, about the output's z axis, which passes through the
+  centre of its housing's end sphere: after the forearm, J4 is parallel to J3, J5 at 90°, and J6 turns
+  the gripper about the tool axis (a UR-style wrist, the wrist point on the tool axis 0.131 m behind
+  the TCP). The study's published solution supports that arrangement: it holds one TCP orientation at
+  three goal configurations, which an arm with J2, J3, J4 parallel fits to 0.0005 rad and a
+  roll-pitch-roll wrist only to 0.21 rad, against the goals' 0.0087 rad
+  (``studies/published_kinematics.py``). :data:`FIRST_WRIST` is the
+  first stand-in's small module, turning at its input (J4 rolling about the forearm).
 - Collision geometry is spheres, capsules and boxes only (a cylinder–cylinder signed distance inside
   SNOPT raised a GJK exception here, see MEASURED.md). Visual geometry uses the same shapes.
 """
@@ -37,8 +44,13 @@ BASE_RADIUS = 0.08
 
 LARGE = dict(length=0.16, radius=0.065, mass=2.6,  # module 2: large joint module
              q_limit=2 * math.pi, velocity=2.0, acceleration=0.9, effort=180.0)
-SMALL = dict(length=0.09, radius=0.042, mass=1.1,  # module 1: small joint module
+SMALL = dict(length=0.09, radius=0.042, mass=1.1, joint_at="output",  # module 1: small joint module
              q_limit=2 * math.pi, velocity=2.5, acceleration=1.0, effort=40.0)
+
+#: The first stand-in's wrist (until 2026-12-16): each small module's joint at its input, so J4 rolls
+#: about the forearm and the tool axis is at 90° to J6, with the wrist point 90 mm off the tool axis.
+#: Kept for the tests' reproducers that were found with it; write it with ``main(folder, FIRST_WRIST)``.
+FIRST_WRIST = dict(SMALL, joint_at="input")
 
 LINK24 = dict(length=0.70, bend=0.12, radius=0.055, mass=2.1)  # upper arm: straight, then an L bend
 LINK25 = dict(length=0.64, radius=0.050, mass=1.5)  # forearm: straight, large to small connector
@@ -148,18 +160,12 @@ def base_module() -> str:
                          _frame_xml("105_base", "105_body", (0, 0, h))])
 
 
-def joint_module(name: str, p: dict) -> str:
-    """An L joint module: revolute joint at the input, output at 90° at the far end."""
-    length, r, m = p["length"], p["radius"], p["mass"]
-    flange = Link(f"{name}_proximal", 0.1 * m, (0, 0, 0.005), _cylinder_inertia(0.1 * m, r, 0.01))
-    # The housing: a capsule along the input axis, ending in a sphere where the output leaves sideways.
-    # Its cap centre sits one radius in from the input face, so the housing stays inside the module.
-    housing = [_capsule_z(r, r, length - r), Shape("sphere", (r,), (0, 0, length - r))]
-    distal = Link(f"{name}_distal", 0.9 * m, (0, 0, length / 2), _cylinder_inertia(0.9 * m, r, length),
-                  housing, color="0.15 0.35 0.75 1")
+def _joint_xml(name: str, p: dict, xyz, rpy) -> tuple[str, str]:
+    """The revolute joint ``{name}_joint`` from ``{name}_proximal`` to ``{name}_distal`` at (xyz, rpy)
+    in the proximal link, about its z axis, with the limits of ``p``; and its transmission."""
     joint = (f'  <joint name="{name}_joint" type="revolute">\n'
              f'    <parent link="{name}_proximal"/>\n    <child link="{name}_distal"/>\n'
-             f'    <origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n'
+             f'    <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>\n    <axis xyz="0 0 1"/>\n'
              f'    <limit lower="{_f(-p["q_limit"])}" upper="{_f(p["q_limit"])}" velocity="{_f(p["velocity"])}"'
              f' effort="{_f(p["effort"])}" drake:acceleration="{_f(p["acceleration"])}"/>\n'
              f"  </joint>")
@@ -168,11 +174,46 @@ def joint_module(name: str, p: dict) -> str:
                     f'    <joint name="{name}_joint"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>\n'
                     f'    <actuator name="{name}_motor"><mechanicalReduction>1</mechanicalReduction></actuator>\n'
                     f"  </transmission>")
+    return joint, transmission
+
+
+def joint_module(name: str, p: dict) -> str:
+    """An L joint module: the revolute joint at the input (about the input's z) or, with
+    ``p["joint_at"] == "output"``, at the output (about the output's z); the output at 90° at the far
+    end either way."""
+    if p.get("joint_at", "input") == "output":
+        return joint_module_at_output(name, p)
+    length, r, m = p["length"], p["radius"], p["mass"]
+    flange = Link(f"{name}_proximal", 0.1 * m, (0, 0, 0.005), _cylinder_inertia(0.1 * m, r, 0.01))
+    # The housing: a capsule along the input axis, ending in a sphere where the output leaves sideways.
+    # Its cap centre sits one radius in from the input face, so the housing stays inside the module.
+    housing = [_capsule_z(r, r, length - r), Shape("sphere", (r,), (0, 0, length - r))]
+    distal = Link(f"{name}_distal", 0.9 * m, (0, 0, length / 2), _cylinder_inertia(0.9 * m, r, length),
+                  housing, color="0.15 0.35 0.75 1")
+    joint, transmission = _joint_xml(name, p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     # The output face: the side of the end sphere, one radius off the axis, facing +y.
     out_xyz = (0.0, r, length - r)
     return _urdf(name, [_link_xml(flange), _link_xml(distal), joint, transmission,
                         _frame_xml(f"{name}_c_in", f"{name}_proximal", (0, 0, 0)),
                         _frame_xml(f"{name}_c_out", f"{name}_distal", out_xyz, L_TURN_RPY)])
+
+
+def joint_module_at_output(name: str, p: dict) -> str:
+    """An L joint module whose joint turns its output flange: the housing (a capsule along the input
+    axis ending in a sphere) is fixed to the input, and the joint axis is the output's z, through the
+    sphere's centre. Three in a row after the forearm give a UR-style wrist: the first axis parallel
+    to the elbow, each next one at 90°, the last one along the tool axis."""
+    length, r, m = p["length"], p["radius"], p["mass"]
+    housing = [_capsule_z(r, r, length - r), Shape("sphere", (r,), (0, 0, length - r))]
+    body = Link(f"{name}_proximal", 0.9 * m, (0, 0, length / 2), _cylinder_inertia(0.9 * m, r, length),
+                housing, color="0.15 0.35 0.75 1")
+    # The flange: a disc on the output face; inside the housing's envelope, so no collision shape.
+    flange = Link(f"{name}_distal", 0.1 * m, (0, 0, -0.005), _cylinder_inertia(0.1 * m, r, 0.01))
+    out_xyz = (0.0, r, length - r)
+    joint, transmission = _joint_xml(name, p, out_xyz, L_TURN_RPY)
+    return _urdf(name, [_link_xml(body), _link_xml(flange), joint, transmission,
+                        _frame_xml(f"{name}_c_in", f"{name}_proximal", (0, 0, 0)),
+                        _frame_xml(f"{name}_c_out", f"{name}_distal", (0, 0, 0))])
 
 
 def link24() -> str:
@@ -237,24 +278,30 @@ def module_set() -> dict:
     }
 
 
-def files() -> dict[str, str]:
-    """Every file this script writes, name to text."""
+def files(small: dict | None = None) -> dict[str, str]:
+    """Every file this script writes, name to text; ``small``: the small joint module's sizes
+    (default :data:`SMALL`)."""
     return {
         "105.urdf": base_module(),
         "2.urdf": joint_module("2", LARGE),
         "24.urdf": link24(),
         "25.urdf": link25(),
-        "1.urdf": joint_module("1", SMALL),
+        "1.urdf": joint_module("1", small or SMALL),
         "GEP2010IL.urdf": gripper(),
         "modrob_gen2.json": json.dumps(module_set(), indent=2) + "\n",
     }
 
 
-def main() -> None:
-    for name, text in files().items():
-        (HERE / name).write_text(text)
-        print(f"wrote {HERE / name}")
+def main(folder: Path = HERE, small: dict | None = None) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in files(small).items():
+        (folder / name).write_text(text)
+        print(f"wrote {folder / name}")
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    # python models/make_modules.py [FOLDER [first-wrist]]: the bundled files, or a variant elsewhere
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE,
+         FIRST_WRIST if sys.argv[2:3] == ["first-wrist"] else None)

@@ -19,6 +19,26 @@ def bpo24_available() -> bool:
 needs_bpo24 = pytest.mark.skipif(not bpo24_available(), reason="../shared/bpo24 is not next to the project")
 
 
+@pytest.fixture(scope="session")
+def first_wrist(tmp_path_factory):
+    """The module set of the first stand-in wrist (``models/make_modules.py``'s ``FIRST_WRIST``, the
+    bundled one until 2026-12-16), written to a temporary folder: the reproducers found with that
+    robot (an FCL failure, motion-stage cases) stay reproducers."""
+    import contextlib
+    import io
+    import sys
+
+    from drake_bpo.robot import load_module_set
+
+    sys.path.insert(0, str(ROOT / "models"))
+    import make_modules
+
+    folder = tmp_path_factory.mktemp("first_wrist")
+    with contextlib.redirect_stdout(io.StringIO()):
+        make_modules.main(folder, make_modules.FIRST_WRIST)
+    return load_module_set(folder / "modrob_gen2.json")
+
+
 def box_task_dict(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]],
                   goals: list[list[list[float]]] | None = None, base_box: float = 1.0) -> dict:
     """A minimal CoBRA task: boxes given as (centre, full size) [m], goals as 4x4 poses."""

@@ -83,15 +83,14 @@ def test_arm_model_matches_the_robot(reach):
     robot = Robot()
     r = robot.reach
     assert r.center[2] / reach == pytest.approx(gen.CENTER_HEIGHT_FRAC, abs=0.01)
-    # The wrist point (the last joint's origin) is fixed in the TCP frame, and its sampled largest
+    # The wrist point (where the last two joint axes meet) is the generator's, and its sampled largest
     # distance from the reach centre is just below the generator's bound.
+    np.testing.assert_allclose(r.p_TW / reach, gen.WRIST_IN_TCP_FRAC, atol=0.002)
     rng = np.random.default_rng(0)
     far = 0.0
     for _ in range(400):
         q = rng.uniform(-np.pi, np.pi, robot.num_joints)
-        p_BW = robot.joint_origin(robot.num_joints - 1, q)
-        p_TW = robot.tcp_pose(q).inverse() @ p_BW
-        np.testing.assert_allclose(p_TW / reach, gen.WRIST_IN_TCP_FRAC, atol=0.002)
+        p_BW = robot.tcp_pose(q) @ r.p_TW
         far = max(far, float(np.linalg.norm(p_BW - r.center)))
     assert gen.WRIST_REACH_FRAC - 0.05 <= far / reach <= gen.WRIST_REACH_FRAC + 0.005
 

@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.ik import POSTURE_FLIPS, angular_distance
+from drake_bpo.ik import POSTURE_FLIPS, angular_distance, wrist_kind
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from tests.conftest import first_pose, ik_feasible
@@ -71,7 +71,14 @@ def test_the_posture_search_finds_what_a_long_random_search_finds(feasible):
 def test_posture_flips_are_involutions_modulo_two_pi():
     """Each flip applied twice gives back the posture (modulo 2π): the flips generate the 8 postures."""
     q = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 1.3])
-    assert len(POSTURE_FLIPS) == 7
-    for flip in POSTURE_FLIPS:
-        assert angular_distance(flip(flip(q)), q) < 1e-12
-        assert angular_distance(flip(q), q) > 0.3
+    assert set(POSTURE_FLIPS) == {"spherical", "parallel"}
+    for flips in POSTURE_FLIPS.values():
+        assert len(flips) == 7
+        for flip in flips:
+            assert angular_distance(flip(flip(q)), q) < 1e-12
+            assert angular_distance(flip(q), q) > 0.3
+
+
+def test_the_bundled_arm_has_a_parallel_wrist_and_its_ik_uses_those_flips(feasible):
+    solver = feasible[0]
+    assert wrist_kind(solver.scene) == "parallel" and solver.ik.flips is POSTURE_FLIPS["parallel"]

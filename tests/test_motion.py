@@ -12,6 +12,7 @@ from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
 from drake_bpo.generate import example_task_path
 from drake_bpo.motion import Piece, TourGraph, _reverse_piece, best_cycle, cyclic_orders, held_karp_order
+from drake_bpo.robot import robot_spec
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from drake_bpo.timing import straight_line_time
@@ -167,11 +168,12 @@ def test_tours_with_repaired_segments_pass_the_validator():
 
 
 @needs_bpo24
-def test_a_configuration_fcl_cannot_check_counts_as_colliding():
-    """FCL's GJK raises on this nearly touching capsule pair (task 66, found by the via search);
-    the scene treats the configuration as colliding instead of raising, and so does every query."""
+def test_a_configuration_fcl_cannot_check_counts_as_colliding(first_wrist):
+    """FCL's GJK raises on this nearly touching capsule pair (task 66, found by the via search with
+    the first stand-in wrist); the scene treats the configuration as colliding instead of raising, and
+    so does every query."""
     task = load_task(SIMPLE / "66.json")
-    scene = TaskSolver(task).scene
+    scene = TaskSolver(task, robot_spec(module_set=first_wrist)).scene
     X_WB = RigidTransform([0.35618327202592637, 0.2836567334147566, -0.18774255252576788])
     q = np.array([-0.003073268528345441, -2.7518763314243744, -3.1513655080870695, -4.063095897942297,
                   -1.0789345831173023, -1.1536015413973186])
@@ -183,23 +185,26 @@ def test_a_configuration_fcl_cannot_check_counts_as_colliding():
 
 
 #: A base of task 66 where the cascade finds no motion under the 12 mm planning margin: the 38th
-#: uniform sample of ``studies/bench_solver.py`` (seed 2024), recovered by ``studies/motion_failures.py``.
+#: uniform sample of ``studies/bench_solver.py`` (seed 2024), recovered by ``studies/motion_failures.py``
+#: (with the first stand-in wrist, as the next one).
 TASK66_NO_CASCADE = [0.0935168611754742, 0.3028184711227888, -0.5008551223107147]
 #: A base of task 66 whose tour the cascade finds with via repairs (sample 15; cycle 11.50 s).
 TASK66_VIAS = [0.44839635075083506, 0.5754667139304159, 0.3061023280313562]
 
 
 @pytest.fixture(scope="module")
-def task66_solvers():
-    """(task, solver without the rescue, solver with the defaults) on task 66 of the tuning set."""
+def task66_solvers(first_wrist):
+    """(task, solver without the rescue, solver with the defaults) on task 66 of the tuning set, with
+    the robot the reproducers were found with."""
     from dataclasses import replace
 
     from drake_bpo.solver import SolverOptions
 
     task = load_task(SIMPLE / "66.json")
+    spec = robot_spec(module_set=first_wrist)
     base = SolverOptions()
-    without = TaskSolver(task, options=replace(base, motion=replace(base.motion, rescue_repairs=0)))
-    return task, without, TaskSolver(task)
+    without = TaskSolver(task, spec, options=replace(base, motion=replace(base.motion, rescue_repairs=0)))
+    return task, without, TaskSolver(task, spec)
 
 
 @needs_bpo24
@@ -213,7 +218,7 @@ def test_the_rescue_completes_a_tour_where_the_cascade_fails(task66_solvers):
     r = solver.evaluate(X_WB)
     assert r.success, (r.stage, r.reason)
     assert set(r.motion_methods) - {"straight"}
-    report = validate(task, r.to_solution(solver))
+    report = validate(task, r.to_solution(solver), module_set=solver.spec.module_set)
     assert report.valid, report.reasons
     again = solver.evaluate(X_WB)  # deterministic
     assert again.cost == r.cost and np.array_equal(again.trajectory.q, r.trajectory.q)

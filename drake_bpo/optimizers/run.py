@@ -114,13 +114,16 @@ class TraceWriter:
 
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
-               goal_order: str = "task", quiet: bool = False, objective=None):
+               goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True):
     """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
     solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
     progress lines from building a large scene either; ``objective``: None for the cycle time, or
     :class:`~drake_bpo.placements.RobustSettings` for the robust objective (the optimizer and the run
     loop then see :class:`~drake_bpo.placements.RobustObjective`; the TaskSolver returned is the plain
-    one it wraps)."""
+    one it wraps); ``precheck``: when the reachability precheck (``drake_bpo.reachability``) finds a
+    goal no base can reach, return at once, with no evaluation and ``stopped == "unreachable"``
+    (``solver.precheck`` says why); False searches anyway (every base then fails at the reach stage
+    unless the solver's options turn the check off)."""
     from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names, run
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
@@ -132,8 +135,13 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
         prepare(task, say=None if quiet else say)
     budget = Budget(budget_s)  # the budget covers building the scene (from the mesh cache) too
     if solver is None:
-        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order),
+        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order,
+                                                        precheck=precheck),
                             progress=False if quiet else None)
+    if precheck and solver.precheck is not None and not solver.precheck.feasible:
+        from drake_bpo.optimizers.base import RunResult
+
+        return RunResult(optimizer, space_name, seed, None, None, [], budget.used(), "unreachable"), solver
     evaluator = solver
     if objective is not None:
         from drake_bpo.placements import RobustObjective
@@ -267,7 +275,7 @@ def solve_cli(args) -> int:
     result, solver = solve_task(task, args.optimizer, args.space, args.budget, args.seed,
                                 failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
                                 progress=progress, goal_order=args.goal_order, quiet=args.no_progress,
-                                objective=objective)
+                                objective=objective, precheck=not args.no_precheck)
     summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
@@ -277,6 +285,14 @@ def solve_cli(args) -> int:
                                "robust_objective": objective.to_json() if objective else None}
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
+    if result.stopped == "unreachable":
+        summary["unreachable"] = [g.sentence() for g in solver.precheck.unreachable]
+        (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+        for line in summary["unreachable"]:
+            print(f"{prog}: {args.task}: {line}", file=sys.stderr)
+        print(f"{prog}: nothing to search: no base pose can reach every goal (the reachability precheck, "
+              f"{solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
+        return 1
     if not result.success:
         (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
         print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "

@@ -68,7 +68,7 @@ RUN_COLUMNS = (
     "run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s", "failure_cost",
     "goal_order", "params", "status", "error", "success", "best_cost", "first_success_cpu_s", "best_cpu_s", "best_eval",
     "n_evals", "cpu_s", "wall_s", "stopped", "valid", "invalid_reasons", "best_params", "exitcode",
-    "hostname", "pid", "started", "finished",
+    "hostname", "pid", "started", "finished", "unreachable",
 )
 #: the run keys copied onto every evaluation row by :func:`load_evaluations`
 EVAL_KEYS = ("run_id", "task_id", "task_set", "optimizer", "space", "seed")
@@ -308,7 +308,7 @@ def _base_record(spec: RunSpec) -> dict[str, Any]:
         "success": False, "best_cost": spec.failure_cost, "first_success_cpu_s": math.nan,
         "best_cpu_s": math.nan, "best_eval": None, "n_evals": 0, "cpu_s": math.nan, "wall_s": math.nan,
         "stopped": "", "valid": None, "invalid_reasons": "", "best_params": "", "exitcode": None,
-        "hostname": socket.gethostname(), "pid": os.getpid(),
+        "hostname": socket.gethostname(), "pid": os.getpid(), "unreachable": "",
     })
     return rec
 
@@ -407,6 +407,8 @@ def _perform(spec: RunSpec, run_dir: Path, rec: dict) -> None:
                                 trace_path=run_dir / "trace.csv")
     if result.stopped == "interrupted":
         raise KeyboardInterrupt
+    if result.stopped == "unreachable":  # the precheck: no base reaches some goal, nothing was searched
+        rec["unreachable"] = solver.precheck.reason()
     rec.update(_trace_summary(result.trace, spec.failure_cost))
     rec.update({"success": result.success, "cpu_s": result.cpu_time, "stopped": result.stopped,
                 "best_cost": result.best_cost if result.success else spec.failure_cost})
