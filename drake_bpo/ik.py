@@ -45,14 +45,24 @@ from drake_bpo.task import Goal
 TWO_PI = 2.0 * math.pi
 
 
-def _flip(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np.ndarray]:
-    """A flip map of an arm with a spherical-style wrist (J4 rolls about the forearm)."""
+def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: float = -1.0,
+          s4: float = -1.0) -> Callable[[np.ndarray], np.ndarray]:
+    """One flip map: of an arm with a roll–pitch–roll wrist, or with ``parallel`` of one whose J2, J3
+    and J4 are parallel (a UR-style wrist). ``s3``, ``s4``: the sense of J3's and J4's axis relative to
+    J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis."""
     def f(q: np.ndarray) -> np.ndarray:
         q = np.array(q, float)
-        if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle
-            q[1], q[2] = q[1] - q[2], -q[2]
-        if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored, J4 turned by π
-            q[0], q[1], q[2], q[3] = q[0] + math.pi, -q[1], -q[2], q[3] + math.pi
+        if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle (J4 keeps the pitch)
+            phi3 = s3 * q[2]
+            q[1], q[2] = q[1] + phi3, -q[2]
+            if parallel:
+                q[3] = q[3] + s4 * phi3
+        if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored
+            q[0], q[1], q[2] = q[0] + math.pi, -q[1], -q[2]
+            if parallel:  # J4 and J5 mirrored
+                q[3], q[4] = -q[3], -q[4]
+            else:  # J4 turned by π
+                q[3] = q[3] + math.pi
         if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
             q[3], q[4], q[5] = q[3] + math.pi, -q[4], q[5] + math.pi
         return q
@@ -60,47 +70,47 @@ def _flip(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np
     return f
 
 
-def _flip_parallel(shoulder: bool, elbow: bool, wrist: bool) -> Callable[[np.ndarray], np.ndarray]:
-    """A flip map of an arm whose J2, J3 and J4 are parallel (a UR-style wrist; J3 and J4 turn the
-    other way from J2, as in the bundled modules, so the tool's pitch is J2 − J3 − J4)."""
-    def f(q: np.ndarray) -> np.ndarray:
-        q = np.array(q, float)
-        if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle, J4 keeps the pitch
-            q[1], q[2], q[3] = q[1] - q[2], -q[2], q[3] + q[2]
-        if shoulder:  # reach over the top: J1 turned by π, J2 to J5 mirrored
-            q[0], q[1], q[2], q[3], q[4] = q[0] + math.pi, -q[1], -q[2], -q[3], -q[4]
-        if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
-            q[3], q[4], q[5] = q[3] + math.pi, -q[4], q[5] + math.pi
-        return q
-    f.__name__ = "+".join(n for n, on in (("shoulder", shoulder), ("elbow", elbow), ("wrist", wrist)) if on)
-    return f
-
-
-def _all_flips(make) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
-    return tuple(make(s, e, w) for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
+def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+    """The 7 flip maps (every combination of shoulder, elbow and wrist) of an arm of that kind."""
+    return tuple(_flip(s, e, w, parallel, s3, s4)
+                 for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
 
 
 #: Approximate maps from one posture of a 6-axis arm (J1 vertical, J2 and J3 parallel, a wrist J4–J6)
 #: to its shoulder, elbow and wrist flips: not exact IK, but starts from which SNOPT lands on the
-#: flipped posture (measured: every flip image found from the first posture in 7 solves), one set per
-#: kind of wrist (:func:`wrist_kind`): ``"spherical"`` (J4 rolls about the forearm) and ``"parallel"``
-#: (J4 parallel to J3, UR-style: the bundled robot).
+#: flipped posture (measured: every flip image found from the first posture in 7 solves), for the
+#: bundled modules' axis senses (J3 and J4 turn the other way from J2); :func:`arm_flips` gives those
+#: of any arm. ``"spherical"``: J4 rolls about the forearm; ``"parallel"``: J4 parallel to J3
+#: (UR-style, the bundled robot).
 POSTURE_FLIPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], ...]] = {
-    "spherical": _all_flips(_flip), "parallel": _all_flips(_flip_parallel)}
+    "spherical": posture_flips(False), "parallel": posture_flips(True)}
+
+
+def _axes(scene: Scene) -> list[np.ndarray]:
+    """The arm's joint axes in W at q = 0 with the base at the identity."""
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    return [j.frame_on_parent().CalcPoseInWorld(context).rotation() @ np.asarray(j.revolute_axis(), float)
+            for j in scene.robot.joints]
 
 
 def wrist_kind(scene: Scene) -> str:
     """``"parallel"`` when J4's axis is parallel to J3's at q = 0 (a UR-style wrist), else
     ``"spherical"``; the key of :data:`POSTURE_FLIPS`."""
-    joints = scene.robot.joints
-    if len(joints) < 4:
+    axes = _axes(scene)
+    if len(axes) < 4:
         return "spherical"
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
-    axes = [j.frame_on_parent().CalcPoseInWorld(context).rotation() @ np.asarray(j.revolute_axis(), float)
-            for j in joints[2:4]]
-    return "parallel" if np.linalg.norm(np.cross(axes[0], axes[1])) < 1e-9 else "spherical"
+    return "parallel" if np.linalg.norm(np.cross(axes[2], axes[3])) < 1e-9 else "spherical"
+
+
+def arm_flips(scene: Scene) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+    """The flip maps of the scene's arm: its kind of wrist and the senses of J3 and J4 against J2."""
+    axes = _axes(scene)
+    if len(axes) < 4:
+        return POSTURE_FLIPS["spherical"]
+    s3, s4 = (float(np.sign(axes[1] @ axes[k])) or 1.0 for k in (2, 3))
+    return posture_flips(wrist_kind(scene) == "parallel", s3, s4)
 
 
 def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -295,7 +305,7 @@ class GoalIK:
         self._lower, self._upper = lim.q_lower, lim.q_upper
         self._starts = fixed_starts(self.options.starts, lim.q_lower, lim.q_upper)
         self.check_torque = "tau" in scene.task.joint_limits
-        self.flips = POSTURE_FLIPS[wrist_kind(scene)]
+        self.flips = arm_flips(scene)
 
     def _program(self, i: int, clearance: bool) -> _Program:
         cache = self._clear if clearance else self._pose

@@ -81,4 +81,20 @@ def test_posture_flips_are_involutions_modulo_two_pi():
 
 def test_the_bundled_arm_has_a_parallel_wrist_and_its_ik_uses_those_flips(feasible):
     solver = feasible[0]
-    assert wrist_kind(solver.scene) == "parallel" and solver.ik.flips is POSTURE_FLIPS["parallel"]
+    assert wrist_kind(solver.scene) == "parallel"
+    q = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 1.3])
+    assert [f(q).tolist() for f in solver.ik.flips] == [f(q).tolist() for f in POSTURE_FLIPS["parallel"]]
+
+
+def test_an_arm_whose_joints_turn_the_same_way_gets_its_own_elbow_flip():
+    """The parallel elbow flip keeps the tool's pitch (J2 + s3 J3 + s4 J4 about J2's axis) whatever the
+    axis senses, and mirrors J3."""
+    from drake_bpo.ik import posture_flips
+
+    q = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 1.3])
+    for s3, s4 in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        elbow = posture_flips(True, s3, s4)[1]
+        assert elbow.__name__ == "elbow"
+        p = elbow(q)
+        assert p[2] == -q[2]
+        assert p[1] + s3 * p[2] + s4 * p[3] == pytest.approx(q[1] + s3 * q[2] + s4 * q[3], abs=1e-12)
