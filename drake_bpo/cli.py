@@ -28,8 +28,14 @@ def _default_task() -> Path:
 
 # ---- inspect ------------------------------------------------------------------------------------------
 def cmd_inspect(args: argparse.Namespace) -> int:
+    from drake_bpo.robot import Robot
     from drake_bpo.task import load_task
 
+    from drake_bpo.optimizers.run import robot_of
+
+    robot = robot_of(args)
+    if robot is not None:
+        print(Robot(robot).summary() + "\n")
     bad = 0
     for i, path in enumerate(args.tasks):
         if i:
@@ -42,11 +48,11 @@ def cmd_inspect(args: argparse.Namespace) -> int:
             continue
         print(task.summary())
         if args.reach:
-            print(_reach_report(task))
+            print(_reach_report(task, robot))
     return 1 if bad else 0
 
 
-def _reach_report(task) -> str:
+def _reach_report(task, robot) -> str:
     """``inspect --reach``: the reachability precheck of the solver's scene, one line per goal."""
     from drake_bpo.meshes import prepare
     from drake_bpo.optimizers.run import say
@@ -54,7 +60,7 @@ def _reach_report(task) -> str:
 
     task.require_supported()
     prepare(task, say=say)
-    pc = TaskSolver(task).precheck
+    pc = TaskSolver(task, robot).precheck
     verdict = ("every goal can be reached by the geometry rigid to the TCP" if pc.feasible else
                f"{len(pc.unreachable)} goal(s) cannot be reached from any base")
     return f"reachability ({pc.cpu_time:.2f} s CPU): {verdict}\n{pc.report()}"
@@ -132,7 +138,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from drake_bpo.optimizers.run import say
 
     prepare(task, say=say)
-    solver = TaskSolver(task, options=SolverOptions(failure_cost=args.failure_cost, goal_order=args.goal_order))
+    from drake_bpo.optimizers.run import robot_of
+
+    solver = TaskSolver(task, robot_of(args), options=SolverOptions(failure_cost=args.failure_cost,
+                                                                     goal_order=args.goal_order))
     if args.base_of is not None:
         from drake_bpo.solution import load_solution
 
@@ -169,7 +178,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
     solution = load_solution(args.solution)
     from drake_bpo.scene import DEFAULT_MARGIN
 
-    report = validate(task, solution, margin=DEFAULT_MARGIN if args.margin is None else args.margin)
+    from drake_bpo.optimizers.run import robot_of
+
+    report = validate(task, solution, margin=DEFAULT_MARGIN if args.margin is None else args.margin,
+                      robot=robot_of(args))
     print(report.text())
     return 0 if report.valid else 1
 
@@ -191,7 +203,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
                                                   f"{args.task} is task {task.id!r}")
     task.require_supported()
     prepare(task, say=say)
-    solver = TaskSolver(task, options=SolverOptions(goal_order=args.goal_order))
+    from drake_bpo.optimizers.run import robot_of
+
+    solver = TaskSolver(task, robot_of(args), options=SolverOptions(goal_order=args.goal_order))
     rob = robustness(task, solution, solver, samples=args.samples, position_error=args.position_error,
                      angle_error=args.angle_error, seed=args.seed, margin=args.margin)
     if args.json:
@@ -315,6 +329,23 @@ def _placement_arguments(s: argparse.ArgumentParser) -> None:
                    help=f"robust objective: seconds added when every probe fails (default {pl.ROBUST_PENALTY_S:g})")
 
 
+def _robot_arguments(s: argparse.ArgumentParser) -> None:
+    """--robot, --tcp, --limits, --package-path: your own arm from a URDF file (drake_bpo.urdf_robot)."""
+    g = s.add_argument_group("your own arm (default: the study's modular robot)")
+    g.add_argument("--robot", type=Path, default=None, metavar="FILE.urdf",
+                   help="a 6-axis arm's URDF file instead of the modular robot")
+    g.add_argument("--tcp", default=None, metavar="FRAME",
+                   help="the TCP frame (a link or frame of the file; default: the last link the last joint moves "
+                        "that has no geometry, else the last link it moves)")
+    g.add_argument("--limits", type=Path, default=None, metavar="FILE.yaml",
+                   help="joint limits the URDF lacks: joints: [{name, velocity [rad/s], acceleration [rad/s^2], "
+                        "effort [N*m]}] (any of the three); a missing acceleration is assumed reached in 1 s from "
+                        "the velocity limit, a missing effort unlimited, and both are said")
+    g.add_argument("--package-path", action="append", default=None, metavar="[NAME=]FOLDER",
+                   help="where package://NAME/... meshes are: a folder searched for package.xml, or NAME=FOLDER "
+                        "(repeatable)")
+
+
 def _goal_order_argument(s: argparse.ArgumentParser) -> None:
     s.add_argument("--goal-order", choices=["task", "file"], default="task",
                    help="task: choose the order of the goals where the task leaves it free (default); "
@@ -331,6 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reach", action="store_true",
                    help="also the reachability precheck per goal: the clearance of the geometry rigid to the TCP "
                         "at the goal pose and the best within its tolerance (builds the task's scene)")
+    _robot_arguments(s)
     s.set_defaults(func=cmd_inspect)
 
     s = sub.add_parser("prepare", help="decompose the mesh obstacles of tasks into the cache ahead of a study "
@@ -363,6 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_evaluate)
+    _robot_arguments(s)
 
     s = sub.add_parser("validate", help="re-check a solution from scratch (exit 0 valid, 1 invalid)")
     s.add_argument("task", type=Path)
@@ -372,6 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "that are not neighbouring modules (default: the solver's margin, 0.01; 0 checks "
                         "contact only)")
     s.set_defaults(func=cmd_validate)
+    _robot_arguments(s)
 
     s = sub.add_parser("solve", help="optimize the base pose of a task (default: the bundled example)")
     s.add_argument("task", type=Path, nargs="?", default=None, help="CoBRA task JSON (default: bundled example)")
@@ -394,6 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "view DIR does)")
     _goal_order_argument(s)
     _placement_arguments(s)
+    _robot_arguments(s)
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("robustness", help="how a solution fares when its base is mounted off: re-planned "
@@ -408,6 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_robustness)
+    _robot_arguments(s)
 
     s = sub.add_parser("bench", help="run a grid task x optimizer x space x seed, resumable, locally or on Ray")
     s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB", help="task files, folders or globs")
@@ -433,6 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-progress", action="store_true")
     _goal_order_argument(s)
     s.set_defaults(func=cmd_bench)
+    _robot_arguments(s)
 
     s = sub.add_parser("report", help="Table 1, Figure 3 and Wilcoxon tests from a results folder")
     s.add_argument("results", type=Path, help="a results folder written by drake-bpo bench")
@@ -467,6 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--html", type=Path, default=None, help="write one self-contained HTML page and exit")
     s.add_argument("--port", type=int, default=None, help="Meshcat port (default: Drake's choice)")
     s.add_argument("--no-wait", action="store_true", help="do not keep serving after showing")
+    _robot_arguments(s)
     s.set_defaults(func=cmd_view)
     return p
 
@@ -479,6 +517,8 @@ def _terminate_as_interrupt(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "robot", None) is None and any(getattr(args, k, None) for k in ("tcp", "limits", "package_path")):
+        parser.error("--tcp, --limits and --package-path need --robot")
     previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         return int(args.func(args) or 0)

@@ -39,6 +39,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context
 
+from drake_bpo.robot import one_turn
 from drake_bpo.scene import Scene
 from drake_bpo.task import Goal
 
@@ -134,7 +135,7 @@ def fixed_starts(count: int, lower: np.ndarray, upper: np.ndarray) -> list[np.nd
     [-π, π]): a scrambled Halton sequence with a fixed seed, the same in every process."""
     from scipy.stats import qmc
 
-    lo, hi = np.maximum(lower, -math.pi), np.minimum(upper, math.pi)
+    lo, hi = one_turn(lower, upper)
     if count <= 0:
         return []
     pts = qmc.Halton(len(lo), scramble=True, seed=20240917).random(count)

@@ -67,6 +67,7 @@ from pydrake.math import RigidTransform
 from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
 from drake_bpo.ik import dls_step, shift_near
+from drake_bpo.robot import one_turn
 from drake_bpo.scene import Scene
 from drake_bpo.timing import straight_line_time, straight_line_times
 
@@ -738,7 +739,7 @@ class MotionPlanner:
 
     def _sample_vias(self, qa, qb, rng, count):
         mid = 0.5 * (qa + qb)
-        lo, hi = np.maximum(self.lower, -math.pi), np.minimum(self.upper, math.pi)
+        lo, hi = one_turn(self.lower, self.upper)
         n_near = int(round(count * (1.0 - self.options.via_uniform_share)))
         for i in range(count):
             if i < n_near:

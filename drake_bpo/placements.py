@@ -188,7 +188,7 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
         result = solver.evaluate(X_WB, check_base_box=False)
         if result.success:
             costs.append(float(result.cost))
-        report = validate(task, replace(solution, X_WB=X_WB), margin=margin, check_base_box=False)
+        report = validate(task, replace(solution, X_WB=X_WB), margin=margin, check_base_box=False, robot=solver.spec)
         survived += report.valid
         for kind in sorted({failure_kind(r) for r in report.reasons}):
             failures[kind] = failures.get(kind, 0) + 1
@@ -420,7 +420,7 @@ def alternatives(task, solver, space, rows: list[dict], best_cost: float, out: P
                 f"{result.cost:.6f} s differs from the trace's {float(row['cost']):.6f} s; the solution holds the re-evaluated one")
         solution = replace(result.to_solution(solver), computation_time=computation_time, notes=notes)
         write_solution(solution, out / solution_name(rank))
-        report = validate(task, solution)
+        report = validate(task, solution, robot=solver.spec)
         p = placement_of(rank, row, X_WB, result.cost, best_cost)
         p.solution, p.valid, p.invalid_reasons = solution_name(rank), report.valid, list(report.reasons)
         found.append((p, solution))

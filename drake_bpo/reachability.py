@@ -154,17 +154,14 @@ class Precheck:
 
 # ---------------------------------------------------------------------------------------- geometry
 def _module_labels(scene) -> dict[int, str]:
-    """Body index -> a module's name in messages: ``J5 module`` for the module holding joint 5,
-    ``gripper GEP2010IL``, ``link module 24``, ``base module 105``."""
+    """Body index -> a part's name in messages (``RobotDescription.part_label``): ``J5 module`` for the
+    module holding joint 5, ``gripper GEP2010IL``, ``link module 24``, ``base module 105``; a URDF
+    robot's link name."""
     joint_of = {j.child_body().index(): k + 1 for k, j in enumerate(scene.robot.joints)}
     out: dict[int, str] = {}
-    for module, bodies in zip(scene.spec.modules, scene.robot.bodies_per_module):
+    for i, bodies in enumerate(scene.robot.bodies_per_module):
         numbers = sorted(joint_of[b.index()] for b in bodies if b.index() in joint_of)
-        if numbers:
-            name = f"J{numbers[0]} module"
-        else:
-            name = {"gripper": "gripper", "base": "base module", "link": "link module"}.get(module.kind, "module")
-            name = f"{name} {module.id}"
+        name = scene.spec.part_label(i, numbers[0] if numbers else None)
         for b in bodies:
             out[b.index()] = name
     return out

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
@@ -123,6 +124,56 @@ class RobotSpec:
         base = [[0, self.modules[0].connector("in").name, 0]]
         return conns, base
 
+    # ---- the robot-description interface (shared with drake_bpo.urdf_robot.UrdfRobot) -------------
+    @property
+    def name(self) -> str:
+        """How messages name the robot: the module set and the order."""
+        return f"{self.module_set.name} modules {' '.join(self.order)}"
+
+    @property
+    def key(self) -> tuple:
+        """A hashable key that tells robots apart within a process (module-set file and order)."""
+        return ("modules", str(self.module_set.path), self.order)
+
+    def content_hash(self) -> str:
+        """A hash of everything the robot is built from (the module files and the order): the key of
+        on-disk caches (the reach)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for m in self.modules:
+            h.update(m.id.encode() + b"\0" + m.file.read_bytes())
+        return h.hexdigest()
+
+    def add_to(self, plant: MultibodyPlant, parent_frame: Frame | None = None, X_PB: RigidTransform | None = None,
+               prefix: str = "robot") -> "RobotInPlant":
+        """:func:`add_robot` of this module order."""
+        return _add_modules(plant, self, parent_frame, X_PB, prefix)
+
+    def part_label(self, i: int, joint: int | None = None) -> str:
+        """The name of part i (``bodies_per_module[i]``) in messages; ``joint``: the number of the
+        first joint (1-based) whose child body the part holds, if any."""
+        if joint is not None:
+            return f"J{joint} module"
+        module = self.modules[i]
+        name = {"gripper": "gripper", "base": "base module", "link": "link module"}.get(module.kind, "module")
+        return f"{name} {module.id}"
+
+    def solution_fields(self) -> dict:
+        """The robot's fields of a CoBRA solution (:class:`drake_bpo.solution.Solution`)."""
+        conns, base = self.cobra_connections()
+        return {"module_set": self.module_set.name, "module_order": tuple(self.order),
+                "module_connection": conns, "base_connection": base, "robot": None}
+
+    def mismatch(self, solution) -> str:
+        """'' when ``solution`` was made for this robot, else why not."""
+        if solution.robot is not None:
+            return (f"the solution is for the URDF robot {solution.robot.get('urdf')!r}, not for {self.name}; "
+                    "give its file with --robot")
+        if tuple(solution.module_order) != tuple(self.order):
+            return f"the solution is for modules {' '.join(solution.module_order)}, not for {self.name}"
+        return ""
+
 
 def robot_spec(order: tuple[str, ...] | list[str] | None = None, module_set: ModuleSet | None = None,
                source: str = "moduleOrder") -> RobotSpec:
@@ -170,7 +221,12 @@ class RobotInPlant:
     base_frame: Frame  # B: the first module's 'base' connector
     tcp_frame: Frame  # T: the gripper's TCP
     joints: list[RevoluteJoint]  # in chain order: J1 ... Jn
+    #: the robot's bodies in parts (modules, or a URDF's links); part 0 is the pedestal, the bodies no
+    #: joint moves
     bodies_per_module: list[list] = field(default_factory=list)
+    #: groups of bodies between which collisions are not checked (neighbouring modules, or each link
+    #: with its parent link)
+    filter_groups: list[list] = field(default_factory=list)
 
     def position_indices(self) -> np.ndarray:
         return np.array([j.position_start() for j in self.joints])
@@ -179,10 +235,16 @@ class RobotInPlant:
         return np.array([j.velocity_start() for j in self.joints])
 
 
-def add_robot(plant: MultibodyPlant, spec: RobotSpec, parent_frame: Frame | None = None,
+def add_robot(plant: MultibodyPlant, spec: "RobotDescription", parent_frame: Frame | None = None,
               X_PB: RigidTransform | None = None, prefix: str = "robot") -> RobotInPlant:
-    """Add the robot to an unfinalized plant, its base frame B welded to ``parent_frame`` (default the
-    world) at ``X_PB`` (default identity). Model instances are named ``{prefix}_{i}_{module}``."""
+    """Add the robot (a module order or a URDF robot, :class:`RobotDescription`) to an unfinalized
+    plant, its base frame B welded to ``parent_frame`` (default the world) at ``X_PB`` (default
+    identity). A module order's model instances are named ``{prefix}_{i}_{module}``."""
+    return spec.add_to(plant, parent_frame, X_PB, prefix)
+
+
+def _add_modules(plant: MultibodyPlant, spec: RobotSpec, parent_frame: Frame | None,
+                 X_PB: RigidTransform | None, prefix: str) -> RobotInPlant:
     parser = Parser(plant)
     instances: list[ModelInstanceIndex] = []
     for i, m in enumerate(spec.modules):
@@ -205,7 +267,30 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec, parent_frame: Frame | None
                 joints.append(j)
         bodies.append([plant.get_body(b) for b in plant.GetBodyIndices(inst)])
     tcp = plant.GetFrameByName(spec.modules[-1].tcp, instances[-1])
-    return RobotInPlant(spec, instances, base, tcp, joints, bodies)
+    groups = [bodies[i] + (bodies[i + 1] if i + 1 < len(bodies) else []) for i in range(len(bodies))]
+    return RobotInPlant(spec, instances, base, tcp, joints, bodies, groups)
+
+
+class RobotDescription(Protocol):
+    """What the scene, the solver and the validator need of a robot, whether assembled from modules
+    (:class:`RobotSpec`) or read from a URDF file (:class:`drake_bpo.urdf_robot.UrdfRobot`)."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def key(self) -> tuple: ...
+
+    def content_hash(self) -> str: ...
+
+    def add_to(self, plant: MultibodyPlant, parent_frame: Frame | None = None, X_PB: RigidTransform | None = None,
+               prefix: str = "robot") -> RobotInPlant: ...
+
+    def part_label(self, i: int, joint: int | None = None) -> str: ...
+
+    def solution_fields(self) -> dict: ...
+
+    def mismatch(self, solution) -> str: ...
 
 
 @dataclass(frozen=True)
@@ -228,7 +313,7 @@ class Robot:
         >>> robot.limits.a_max                  # rad/s²
     """
 
-    def __init__(self, spec: RobotSpec | None = None):
+    def __init__(self, spec: "RobotDescription | None" = None):
         self.spec = spec or robot_spec()
         self.plant = MultibodyPlant(0.0)
         self.parts = add_robot(self.plant, self.spec)
@@ -265,14 +350,16 @@ class Robot:
 
     def summary(self) -> str:
         lim, r = self.limits, self.reach
-        lines = [f"robot: {self.spec.module_set.name} modules {' '.join(self.spec.order)}",
+        lines = [f"robot: {self.spec.name}",
                  f"  {self.num_joints} revolute joints; TCP frame '{self.parts.tcp_frame.name()}'",
                  "  joint                          q range [rad]       v max [rad/s]  a max [rad/s²]  tau max [N·m]"]
         for i, name in enumerate(self.joint_names):
             lines.append(f"  {name:30s} [{lim.q_lower[i]:+7.3f}, {lim.q_upper[i]:+7.3f}]   {lim.v_max[i]:6.2f}"
                          f"         {lim.a_max[i]:6.2f}          {lim.tau_max[i]:6.1f}")
         lines += [f"  reach: TCP up to {r.tcp_from_center:.3f} m from the reach centre "
-                  f"({r.center[2]:.3f} m above B on the J1 axis); wrist point up to {r.wrist_from_center:.3f} m",
+                  f"({r.center[2]:.3f} m above B on the J1 axis); " + (
+                      f"wrist point up to {r.wrist_from_center:.3f} m" if r.p_TW is not None else
+                      "the last two joint axes do not meet: no wrist point, reach bounded by the TCP sphere alone"),
                   f"  TCP farthest from the base origin: {r.tcp_from_base:.3f} m; "
                   f"mass {self.mass():.2f} kg"]
         return "\n".join(lines)
@@ -326,20 +413,19 @@ class Reach:
 def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
     """Maximum TCP distance by sampling joint space and polishing the best samples with a local search.
 
-    The centre is J2's origin projected onto the J1 axis (J1 is vertical in B)."""
+    The centre is J2's origin projected onto the J1 axis (at q = 0, in B)."""
     from scipy.optimize import minimize
 
     rng = np.random.default_rng(seed)
     lim = robot.limits
     n = robot.num_joints
     p_j2 = robot.joint_origin(1 if n > 1 else 0)
-    center = np.array([0.0, 0.0, p_j2[2]])
+    center = _on_first_axis(robot, p_j2)
 
     def tcp(q):
         return robot.tcp_pose(q).translation()
 
-    lo = np.maximum(lim.q_lower, -math.pi)
-    hi = np.minimum(lim.q_upper, math.pi)
+    lo, hi = one_turn(lim.q_lower, lim.q_upper)
     qs = rng.uniform(lo, hi, size=(samples, n))
 
     p_TW = wrist_point(robot)
@@ -368,6 +454,25 @@ def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
     return Reach(center, best(tcp), wrist_reach, float(from_base), p_TW)
 
 
+def one_turn(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The part of each joint's range [lower, upper] [rad] that samples need: at most one turn, from
+    max(lower, -π) on (so a range of ±2π or unlimited gives [-π, π], a range [0.8, 5.5] all of it)."""
+    lo = np.maximum(lower, -math.pi)
+    return lo, np.minimum(upper, lo + 2 * math.pi)
+
+
+def _on_first_axis(robot: Robot, p_B: np.ndarray) -> np.ndarray:
+    """p_B [m] projected onto J1's axis (a line in B at q = 0)."""
+    robot.plant.SetPositions(robot._context, np.zeros(robot.num_joints))
+    j1 = robot.parts.joints[0]
+    X_BJ = j1.frame_on_child().CalcPose(robot._context, robot.parts.base_frame)
+    u = X_BJ.rotation().matrix() @ np.asarray(j1.revolute_axis(), float)
+    u = u / np.linalg.norm(u)
+    o = X_BJ.translation()
+    center = o + u * ((p_B - o) @ u)
+    return np.where(np.abs(center) < 1e-12, 0.0, center)
+
+
 REACH_VERSION = "reach-1"
 
 
@@ -378,8 +483,7 @@ def cached_reach(robot: Robot) -> Reach:
     from drake_bpo import cache
 
     h = hashlib.sha256(REACH_VERSION.encode())
-    for m in robot.spec.modules:
-        h.update(m.id.encode() + b"\0" + m.file.read_bytes())
+    h.update(robot.spec.content_hash().encode())
     key = h.hexdigest()[:32]
     hit = cache.read_json("reach", key)
     if hit is not None:
@@ -605,9 +709,10 @@ def export_limits(spec: RobotSpec, path: str | Path | None = None, urdf: str | N
     return text
 
 
-def read_limits(path: str | Path) -> dict[str, dict[str, float]]:
+def read_limits(path: str | Path, partial: bool = False) -> dict[str, dict[str, float]]:
     """Read a limits file (:func:`export_limits`): joint name → ``{"velocity", "acceleration", "effort"}``
-    in rad/s, rad/s², N·m, in the file's (chain) order.
+    in rad/s, rad/s², N·m, in the file's (chain) order. ``partial``: a joint may leave out any of the
+    three (the ``--limits`` file of a URDF robot, ``drake_bpo.urdf_robot``).
 
     Raises:
         RobotError: naming the file and the field (``joints[i].acceleration``) when it cannot be read, a
@@ -633,6 +738,8 @@ def read_limits(path: str | Path) -> dict[str, dict[str, float]]:
         values = {}
         for key in LIMITS_UNITS:
             v = j.get(key)
+            if partial and v is None:
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
                 raise RobotError(path, f"joints[{i}].{key}", f"expected a non-negative number [{LIMITS_UNITS[key]}], but got {v!r}")
             values[key] = float(v)

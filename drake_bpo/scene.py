@@ -37,7 +37,7 @@ from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, RevoluteJoint,
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import Context
 
-from drake_bpo.robot import Limits, RobotInPlant, RobotSpec, add_robot, limits_of, robot_spec
+from drake_bpo.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
 from drake_bpo.task import Shape, Task
 
 OBSTACLE_COLOR = np.array([0.8, 0.45, 0.2, 0.6])  # RGBA
@@ -89,7 +89,7 @@ class Scene:
 
     Args:
         task: the task whose obstacles and gravity the scene holds.
-        spec: the robot (module order); default the study's robot.
+        spec: the robot (a module order or a URDF robot); default the study's robot.
         options: collision-checker settings.
         fixed_base: hold the robot at this base pose X_WB (the validator's scene): a query with
             ``X_WB=None`` places the base there. The base stays on the virtual joints rather than
@@ -116,7 +116,7 @@ class Scene:
             of SceneGraph's state, which grows with the obstacles (see the module doc).
     """
 
-    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SceneOptions | None = None,
+    def __init__(self, task: Task, spec: RobotDescription | None = None, options: SceneOptions | None = None,
                  fixed_base: RigidTransform | None = None,
                  base_region: tuple[np.ndarray, np.ndarray] | None = None, progress: bool | None = None):
         t_start = time.perf_counter()
@@ -212,9 +212,9 @@ class Scene:
         return kept
 
     def _module_groups(self) -> list[list]:
-        """Bodies of each pair of neighbouring modules (each module with the next one)."""
-        mods = self.robot.bodies_per_module
-        return [mods[i] + (mods[i + 1] if i + 1 < len(mods) else []) for i in range(len(mods))]
+        """The robot's collision-filter groups: each pair of neighbouring modules, or each URDF link
+        with its parent link (``RobotInPlant.filter_groups``)."""
+        return self.robot.filter_groups
 
     def _exclude_adjacent_modules(self, plant, scene_graph) -> None:
         """SceneGraph filters (used by IK's distance constraints): no collisions between neighbouring

@@ -83,6 +83,10 @@ class Solution:
         goal2time: goal ID -> time [s] at which the goal is fulfilled (within ``t``'s span).
         cost: the cost by ``cost_function`` (``'cyc'``: cycle time [s]).
         computation_time: time to find the solution [s]; -1 if unknown.
+        robot: for a robot read from a URDF file (``drake-bpo ... --robot``), which one:
+            ``{"urdf": file name, "sha256": its content's hash, "tcp": the TCP frame, "limits": the
+            limits file's name or None, "limitsSha256": its hash or None}`` (JSON key ``robot``; absent
+            for a modular robot). The validator refuses a solution for another robot.
     """
 
     task_id: str
@@ -108,6 +112,7 @@ class Solution:
     processor_name: str = field(default_factory=processor_name)
     notes: str = ""
     tags: list[str] = field(default_factory=list)
+    robot: dict | None = None
 
     def __post_init__(self) -> None:
         self.module_order = tuple(str(m) for m in self.module_order)
@@ -260,7 +265,27 @@ def solution_from_dict(data: Any, path: str | Path = "<dict>") -> Solution:
         processor_name=string("processorName"),
         notes="" if notes is None else expect_str(notes, "notes", src),
         tags=[] if tags is None else expect_str_list(tags, "tags", src),
+        robot=_robot_field(root.get("robot"), src),
     )
+
+
+#: the fields of a solution's ``robot`` object and whether each must be a string (else: a string or null)
+ROBOT_FIELDS = {"urdf": True, "sha256": True, "tcp": True, "limits": False, "limitsSha256": False}
+
+
+def _robot_field(raw: Any, src: Source) -> dict | None:
+    """The optional ``robot`` object of a solution (see :class:`Solution`)."""
+    if raw is None:
+        return None
+    raw = expect_dict(raw, "robot", src)
+    out = {}
+    for key, required in ROBOT_FIELDS.items():
+        v = raw.get(key)
+        if v is None and not required:
+            out[key] = None
+            continue
+        out[key] = expect_str(get(raw, key, "robot", src), f"robot.{key}", src)
+    return out
 
 
 # ------------------------------------------------------------------------------------------- writing
@@ -309,6 +334,7 @@ def solution_to_dict(sol: Solution) -> dict[str, Any]:
         "processorName": sol.processor_name,
         "notes": sol.notes,
         "tags": list(sol.tags),
+        **({"robot": dict(sol.robot)} if sol.robot is not None else {}),
         "moduleSet": sol.module_set,
         "moduleOrder": list(sol.module_order),
         "moduleConnection": [list(e) for e in sol.module_connection],

@@ -37,7 +37,7 @@ from pydrake.math import RigidTransform
 from drake_bpo.ik import GoalIK, IKOptions
 from drake_bpo.motion import MotionOptions, MotionPlanner
 from drake_bpo.reachability import Precheck, precheck
-from drake_bpo.robot import Reach, Robot, RobotSpec, robot_spec
+from drake_bpo.robot import Reach, Robot, RobotDescription, robot_spec
 from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
 from drake_bpo.task import Task
 
@@ -201,20 +201,17 @@ class Result:
 
         if not self.success or self.trajectory is None:
             raise ValueError(f"only a successful result has a solution, but this one failed at {self.stage!r}")
-        conns, base = solver.spec.cobra_connections()
         tr = self.trajectory
-        return Solution(task_id=solver.task.id, X_WB=self.X_WB, module_set=solver.spec.module_set.name,
-                        module_order=tuple(solver.spec.order), module_connection=conns, base_connection=base,
-                        t=tr.t, q=tr.q, dq=tr.dq, ddq=tr.ddq, goal2time=dict(tr.goal2time), cost=self.cost,
+        return Solution(task_id=solver.task.id, X_WB=self.X_WB, **solver.spec.solution_fields(), t=tr.t, q=tr.q, dq=tr.dq, ddq=tr.ddq, goal2time=dict(tr.goal2time), cost=self.cost,
                         notes="found by drake_bpo")
 
 
 _REACH_CACHE: dict[tuple, Reach] = {}
 
 
-def reach_of(spec: RobotSpec) -> Reach:
-    """The reach of a robot (computed once per process and module order)."""
-    key = (str(spec.module_set.path), spec.order)
+def reach_of(spec: RobotDescription) -> Reach:
+    """The reach of a robot (computed once per process and robot)."""
+    key = spec.key
     if key not in _REACH_CACHE:
         _REACH_CACHE[key] = Robot(spec).reach
     return _REACH_CACHE[key]
@@ -225,7 +222,7 @@ class TaskSolver:
 
     Args:
         task: the task (goals must be of type ``reach``; others raise UnsupportedError here).
-        spec: the robot; default the study's module order.
+        spec: the robot (a module order or a URDF robot, ``drake_bpo.urdf_robot``); default the study's module order.
         options: stage settings.
         progress: report the build of a large scene on stderr (default: see ``drake_bpo.scene``).
 
@@ -233,7 +230,7 @@ class TaskSolver:
     module doc).
     """
 
-    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SolverOptions | None = None,
+    def __init__(self, task: Task, spec: RobotDescription | None = None, options: SolverOptions | None = None,
                  progress: bool | None = None):
         task.require_supported()
         self.task = task
@@ -269,7 +266,7 @@ class TaskSolver:
         return ""
 
     def pedestal_free(self, X_WB: RigidTransform) -> bool:
-        """True when the first module (which no joint moves) is clear of obstacles."""
+        """True when the pedestal (the first module, or a URDF's links that no joint moves) is clear of obstacles."""
         q_full = self.scene.full_q(X_WB, np.zeros(self.scene.num_joints))
         try:
             clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)

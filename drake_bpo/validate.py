@@ -4,7 +4,8 @@ It shares nothing with the solver but the task reader, the robot assembly and Dr
 scene with the robot held at the solution's base pose and checks, sample by sample,
 
 - the base pose lies inside the task's basePlacement box;
-- the module order is a valid robot of the bundled module set;
+- the module order is a valid robot of the bundled module set, or the solution was made for the URDF
+  robot it is checked with (the file's content hash, the TCP frame, the limits file);
 - the trajectory is well formed: the task's time step is respected, the robot starts and ends at rest;
 - every goal is reached within its tolerance and at rest at its ``goal2time`` (in order, when the task
   asks for it; every goal when it asks for all);
@@ -70,7 +71,8 @@ def _first_index(mask: np.ndarray) -> int:
 
 
 def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, edge_step: float = 0.01,
-             max_reasons_per_check: int = 3, check_base_box: bool = True, module_set=None) -> ValidationReport:
+             max_reasons_per_check: int = 3, check_base_box: bool = True, module_set=None,
+             robot=None) -> ValidationReport:
     """Check ``solution`` against ``task`` (see the module doc). Never raises on a bad solution.
 
     Args:
@@ -82,6 +84,10 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
             slightly off, which may lie outside the box.
         module_set: the :class:`drake_bpo.robot.ModuleSet` the solution's module order is assembled
             from (default: the bundled one).
+        robot: the robot to check with (a :class:`drake_bpo.robot.RobotDescription`, e.g. a URDF robot
+            of ``drake_bpo.urdf_robot``); default: the solution's module order. A solution made for
+            another robot (another URDF file's content, TCP frame or limits file, or a modular robot
+            for a URDF one and back) is invalid.
     """
     from drake_bpo.robot import robot_spec
     from drake_bpo.scene import Scene, SceneOptions
@@ -95,11 +101,22 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
     X_WB = solution.X_WB
     if check_base_box and not task.base.contains(X_WB):
         rep.fail(f"base: base position {np.round(X_WB.translation(), 4).tolist()} m lies outside the basePlacement box")
-    try:
-        spec = robot_spec(solution.module_order, module_set, source="moduleOrder")
-    except DrakeBpoError as e:
-        rep.fail(f"robot: {e}")
+    if robot is not None:
+        why = robot.mismatch(solution)
+        if why:
+            rep.fail(f"robot: {why}")
+            return rep
+        spec = robot
+    elif solution.robot is not None:
+        rep.fail(f"robot: the solution is for the URDF robot {solution.robot['urdf']!r} "
+                 f"(sha256 {solution.robot['sha256'][:12]}…); give that file with --robot")
         return rep
+    else:
+        try:
+            spec = robot_spec(solution.module_order, module_set, source="moduleOrder")
+        except DrakeBpoError as e:
+            rep.fail(f"robot: {e}")
+            return rep
     # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
     scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, margin=margin),
                   fixed_base=X_WB)

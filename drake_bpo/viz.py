@@ -33,7 +33,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from pydrake.geometry import Meshcat
     from pydrake.math import RigidTransform
 
-    from drake_bpo.robot import RobotSpec
+    from drake_bpo.robot import RobotDescription
     from drake_bpo.scene import Scene
     from drake_bpo.solution import Solution
     from drake_bpo.task import Task
@@ -170,7 +170,8 @@ class Viewer:
             :func:`shared_meshcat`). What the viewer drew there before (under :data:`ROOT`) and
             Meshcat's recording are cleared.
         port: the port of the shared Meshcat (ignored when ``meshcat`` is given).
-        spec: the robot (default the study's module order; a solution brings its own).
+        spec: the robot (default the study's module order; a solution brings its own module order,
+            and a solution for a URDF robot must be shown with that robot, ``drake_bpo.urdf_robot``).
         frames_per_second: frame rate of the animations [1/s].
 
     Attributes:
@@ -179,15 +180,15 @@ class Viewer:
     """
 
     def __init__(self, task: Task, *, meshcat: Meshcat | None = None, port: int | None = None,
-                 spec: RobotSpec | None = None, frames_per_second: float = 30.0):
+                 spec: RobotDescription | None = None, frames_per_second: float = 30.0):
         from drake_bpo.robot import robot_spec
 
         self.task = task
         self.meshcat = meshcat if meshcat is not None else shared_meshcat(port)
         self.frames_per_second = float(frames_per_second)
         self._spec = spec or robot_spec()
-        self._scenes: dict[tuple[str, ...], Scene] = {}
-        self._robot_drawn: tuple[str, ...] | None = None
+        self._scenes: dict[tuple, Scene] = {}
+        self._robot_drawn: tuple | None = None
         self._body_paths: list[tuple[Any, str]] = []  # (body, meshcat path) of the drawn robot
         self._animated = True  # a Meshcat given may be playing someone's animation: stop it
         self.meshcat.Delete(ROOT)
@@ -231,10 +232,8 @@ class Viewer:
             SolutionError: when the solution is for another task or does not fit its robot.
             RobotError: when its module order is not a robot of the bundled module set.
         """
-        from drake_bpo.robot import robot_spec
-
         check_solution(self.task, solution, file)
-        spec = robot_spec(solution.module_order, source="moduleOrder")
+        spec = self._robot_of(solution, file)
         scene = self._scene(spec)
         check_solution(self.task, solution, file, scene.num_joints)
         self._spec = spec
@@ -295,9 +294,7 @@ class Viewer:
 
     def tcp_positions(self, solution: Solution) -> np.ndarray:
         """p_WT [m] at every sample of the solution, shape (3, N)."""
-        from drake_bpo.robot import robot_spec
-
-        scene = self._scene(robot_spec(solution.module_order, source="moduleOrder"))
+        scene = self._scene(self._robot_of(solution))
         return np.array([scene.tcp_pose(solution.X_WB, q).translation() for q in solution.q]).T
 
     def static_html(self, path: str | Path) -> Path:
@@ -319,12 +316,25 @@ class Viewer:
         self.meshcat.SetCameraPose(camera, target)
 
     # ---- drawing ------------------------------------------------------------------------------------
-    def _scene(self, spec: RobotSpec) -> Scene:
+    def _robot_of(self, solution: Solution, file: str | Path = "<solution>") -> RobotDescription:
+        """The robot a solution was made for: the viewer's URDF robot when it is the solution's (else
+        RobotError), or the solution's module order."""
+        from drake_bpo.errors import RobotError
+        from drake_bpo.robot import RobotSpec, robot_spec
+
+        if solution.robot is not None or not isinstance(self._spec, RobotSpec):
+            why = self._spec.mismatch(solution)
+            if why:
+                raise RobotError(file, "robot", why)
+            return self._spec
+        return robot_spec(solution.module_order, source="moduleOrder")
+
+    def _scene(self, spec: RobotDescription) -> Scene:
         from drake_bpo.scene import Scene
 
-        if spec.order not in self._scenes:
-            self._scenes[spec.order] = Scene(self.task, spec)
-        return self._scenes[spec.order]
+        if spec.key not in self._scenes:
+            self._scenes[spec.key] = Scene(self.task, spec)
+        return self._scenes[spec.key]
 
     def _draw_obstacles(self) -> None:
         """The obstacles as the scene holds them (world-fixed illustration geometry)."""
@@ -395,7 +405,7 @@ class Viewer:
         """The robot's illustration geometry, one Meshcat path per body (drawn once per module order)."""
         from pydrake.geometry import Role
 
-        if self._robot_drawn == scene.spec.order and self.meshcat.HasPath(PATHS["robot"]):
+        if self._robot_drawn == scene.spec.key and self.meshcat.HasPath(PATHS["robot"]):
             return
         self.meshcat.Delete(PATHS["robot"])
         plant, inspector = scene.plant, scene.scene_graph.model_inspector()
@@ -411,7 +421,7 @@ class Viewer:
                 for k, gid in enumerate(geometries):
                     self._set_geometry(inspector, gid, f"{path}/{k}")
                 self._body_paths.append((body, path))
-        self._robot_drawn = scene.spec.order
+        self._robot_drawn = scene.spec.key
 
     def _set_robot(self, scene: Scene, X_WB: RigidTransform, q: np.ndarray,
                    time_in_recording: float | None = None) -> None:
@@ -512,15 +522,15 @@ def show_solution(task: Task | str | Path, solution: Solution | str | Path, **kw
 
 
 def write_html(task: Task | str | Path, solution: Solution | str | Path | None, path: str | Path,
-               X_WB: Any = None, *, port: int | None = 0) -> Path:
+               X_WB: Any = None, *, port: int | None = 0, spec: Any = None) -> Path:
     """Write one self-contained HTML page of a task, with a solution's animation if given, or the robot at
     base pose X_WB if given (X_WB wins over the solution's base pose: the robot is shown there, upright).
 
     Uses a Meshcat of its own (on ``port``; default any free one), so a notebook's live viewer is left alone.
-    Returns the path written.
+    ``spec``: the robot (see :class:`Viewer`). Returns the path written.
     """
     task = _task(task)
-    viewer = Viewer(task, meshcat=new_meshcat(port, quiet=True))
+    viewer = Viewer(task, meshcat=new_meshcat(port, quiet=True), spec=spec)
     if X_WB is not None:
         viewer.show_base(X_WB)
     elif solution is not None:
@@ -535,7 +545,10 @@ def view_cli(args: Any) -> int:
     from drake_bpo.solution import load_solution
     from drake_bpo.task import load_task
 
+    from drake_bpo.optimizers.run import robot_of
+
     task = load_task(args.task)
+    robot = robot_of(args)
     solution = load_solution(args.solution) if args.solution is not None else None
     if solution is not None:
         check_solution(task, solution, args.solution)
@@ -543,10 +556,10 @@ def view_cli(args: Any) -> int:
     if X_WB is not None and not task.base.contains(X_WB):
         print("note: this base pose is outside the task's basePlacement")
     if args.html is not None:
-        path = write_html(task, solution, args.html, X_WB, port=args.port if args.port is not None else 0)
+        path = write_html(task, solution, args.html, X_WB, port=args.port if args.port is not None else 0, spec=robot)
         print(f"wrote {path}")
         return 0
-    viewer = Viewer(task, meshcat=new_meshcat(args.port))
+    viewer = Viewer(task, meshcat=new_meshcat(args.port), spec=robot)
     print(f"Meshcat: {viewer.url}")
     if X_WB is not None:
         viewer.show_base(X_WB)

@@ -114,7 +114,7 @@ class TraceWriter:
 
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
-               goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True):
+               goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True, robot=None):
     """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
     solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
     progress lines from building a large scene either; ``objective``: None for the cycle time, or
@@ -123,7 +123,8 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
     one it wraps); ``precheck``: when the reachability precheck (``drake_bpo.reachability``) finds a
     goal no base can reach, return at once, with no evaluation and ``stopped == "unreachable"``
     (``solver.precheck`` says why); False searches anyway (every base then fails at the reach stage
-    unless the solver's options turn the check off)."""
+    unless the solver's options turn the check off); ``robot``: a robot description (a URDF robot of
+    ``drake_bpo.urdf_robot``), default the study's modular robot."""
     from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names, run
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
@@ -135,7 +136,7 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
         prepare(task, say=None if quiet else say)
     budget = Budget(budget_s)  # the budget covers building the scene (from the mesh cache) too
     if solver is None:
-        solver = TaskSolver(task, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order,
+        solver = TaskSolver(task, robot, options=SolverOptions(failure_cost=failure_cost, goal_order=goal_order,
                                                         precheck=precheck),
                             progress=False if quiet else None)
     if precheck and solver.precheck is not None and not solver.precheck.feasible:
@@ -177,6 +178,30 @@ def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int
         if close:
             close()
     return result, solver
+
+
+def robot_arguments(args) -> dict:
+    """The :func:`drake_bpo.urdf_robot.load_robot` arguments of a command's ``--robot``, ``--tcp``,
+    ``--limits`` and ``--package-path`` ({} without ``--robot``: the study's modular robot)."""
+    path = getattr(args, "robot", None)
+    if path is None:
+        return {}
+    return {"path": str(path), "tcp": args.tcp, "limits": None if args.limits is None else str(args.limits),
+            "package_paths": [str(p) for p in args.package_path or []]}
+
+
+def robot_of(args):
+    """The robot of a command's arguments (:func:`robot_arguments`): a URDF robot, whose assumed limits
+    are said on stderr, or None for the study's modular robot."""
+    kw = robot_arguments(args)
+    if not kw:
+        return None
+    from drake_bpo.urdf_robot import load_robot
+
+    robot = load_robot(**kw)
+    for line in robot.assumptions:
+        say(line)
+    return robot
 
 
 def say(line: str) -> None:
@@ -275,7 +300,7 @@ def solve_cli(args) -> int:
     result, solver = solve_task(task, args.optimizer, args.space, args.budget, args.seed,
                                 failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
                                 progress=progress, goal_order=args.goal_order, quiet=args.no_progress,
-                                objective=objective, precheck=not args.no_precheck)
+                                objective=objective, precheck=not args.no_precheck, robot=robot_of(args))
     summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
@@ -307,7 +332,7 @@ def solve_cli(args) -> int:
     solution = best.to_solution(solver)
     solution = replace(solution, computation_time=result.cpu_time, notes=notes)
     write_solution(solution, out / "solution.json")
-    report = validate(task, solution)
+    report = validate(task, solution, robot=solver.spec)
     summary.update({"best_cost_s": best.cost, "best_score_s": best.objective, "best_eval": best_row["eval"],
                     "best_cpu_s": best_row["cpu_time"],
                     "first_success_cpu_s": first["cpu_time"], "base_params": best_row["params"],

@@ -30,6 +30,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.math import RigidTransform
 
 from drake_bpo.ik import IKOptions, angular_distance, dls_step
+from drake_bpo.robot import one_turn
 from drake_bpo.optimizers.base import Optimizer, check_int, register
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
@@ -168,7 +169,7 @@ class AdamSGD(Optimizer):
         and None says some goal has none: the solver's collision-free IK would most likely fail there
         too, at ~0.3 s."""
         lim = self.scene.limits
-        lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
+        lo, hi = one_turn(lim.q_lower, lim.q_upper)
         screen = bool(self.params["screen_collisions"])
         out = []
         for i, goal in enumerate(self.goals):
@@ -191,7 +192,7 @@ class AdamSGD(Optimizer):
         space = self.space
         x = self.start()
         lim = self.scene.limits
-        lo, hi = np.maximum(lim.q_lower, -math.pi), np.minimum(lim.q_upper, math.pi)
+        lo, hi = one_turn(lim.q_lower, lim.q_upper)
         qs = [self.rng.uniform(lo, hi) for _ in self.goals]
         m = np.zeros(space.dim)
         v = np.zeros(space.dim)

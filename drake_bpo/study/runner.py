@@ -68,7 +68,7 @@ RUN_COLUMNS = (
     "run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s", "failure_cost",
     "goal_order", "params", "status", "error", "success", "best_cost", "first_success_cpu_s", "best_cpu_s", "best_eval",
     "n_evals", "cpu_s", "wall_s", "stopped", "valid", "invalid_reasons", "best_params", "exitcode",
-    "hostname", "pid", "started", "finished", "unreachable",
+    "hostname", "pid", "started", "finished", "unreachable", "robot",
 )
 #: the run keys copied onto every evaluation row by :func:`load_evaluations`
 EVAL_KEYS = ("run_id", "task_id", "task_set", "optimizer", "space", "seed")
@@ -126,6 +126,9 @@ class RunSpec:
         params: the optimizer's hyperparameters (default: its own defaults).
         goal_order: ``task`` (the solver chooses the order where the task leaves it free) or ``file``
             (always the task file's order, the study's protocol); see ``SolverOptions.goal_order``.
+        robot: a URDF robot, as the arguments of :func:`drake_bpo.urdf_robot.load_robot`
+            (``{"path": FILE, "tcp": ..., "limits": ..., "package_paths": [...]}``); empty: the
+            study's modular robot.
     """
 
     task_file: Path
@@ -136,9 +139,11 @@ class RunSpec:
     failure_cost: float
     params: dict = field(default_factory=dict)
     goal_order: str = "task"
+    robot: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "task_file", Path(self.task_file))
+        object.__setattr__(self, "robot", dict(self.robot or {}))
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "budget_s", float(self.budget_s))
         object.__setattr__(self, "failure_cost", float(self.failure_cost))
@@ -160,6 +165,19 @@ class RunSpec:
         return json.dumps(self.params, sort_keys=True, default=str)
 
     @property
+    def robot_json(self) -> str:
+        """The robot's arguments as canonical JSON (sorted keys)."""
+        return json.dumps(self.robot, sort_keys=True, default=str)
+
+    def load_robot(self):
+        """The run's robot: a :class:`drake_bpo.urdf_robot.UrdfRobot`, or None for the modular robot."""
+        if not self.robot:
+            return None
+        from drake_bpo.urdf_robot import load_robot
+
+        return load_robot(**self.robot)
+
+    @property
     def task_id(self) -> str | None:
         """``header.ID`` of the task file, or None when the file cannot be read."""
         return task_fingerprint(self.task_file)[1]
@@ -169,17 +187,30 @@ class RunSpec:
         """``<task>__<optimizer>__<space>__s<seed>__<hash>``: readable and deterministic. ``<task>`` is the
         last two parts of the task ID (without ``variable_base*`` and ``with_torque``; the file stem when
         the file cannot be read); the 8-hex ``<hash>``
-        covers the task file's content, the budget, the failure cost, the hyperparameters and the goal
-        order."""
+        covers the task file's content, the budget, the failure cost, the hyperparameters, the goal
+        order and, for a URDF robot only (so the ids of the modular robot's runs stay as they were), the
+        robot's arguments and the URDF file's content."""
         digest, task_id = task_fingerprint(self.task_file)
         if task_id:  # the last two telling parts: 3g_3o-0, Case2b-Schunk_DMU_125P_0, edge_case-oven_hard_0
             parts = [p for p in task_id.split("/") if p and not p.startswith("variable_base") and p != "with_torque"]
             name = "-".join(parts[-2:]) or task_id
         else:
             name = self.task_file.stem
-        key = json.dumps([digest, repr(self.budget_s), repr(self.failure_cost), self.params_json, self.goal_order])
+        fields = [digest, repr(self.budget_s), repr(self.failure_cost), self.params_json, self.goal_order]
+        if self.robot:
+            fields.append(self.robot_json)
+            fields.append(_file_digest(self.robot.get("path")))
+        key = json.dumps(fields)
         h = hashlib.sha1(key.encode()).hexdigest()[:8]
         return f"{_slug(name)}__{_slug(self.optimizer)}__{_slug(self.space)}__s{self.seed}__{h}"
+
+
+def _file_digest(path) -> str:
+    """sha256 of a file's content ('' when it cannot be read)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except (OSError, TypeError):
+        return ""
 
 
 def task_set(task: Any) -> str:
@@ -309,6 +340,7 @@ def _base_record(spec: RunSpec) -> dict[str, Any]:
         "best_cpu_s": math.nan, "best_eval": None, "n_evals": 0, "cpu_s": math.nan, "wall_s": math.nan,
         "stopped": "", "valid": None, "invalid_reasons": "", "best_params": "", "exitcode": None,
         "hostname": socket.gethostname(), "pid": os.getpid(), "unreachable": "",
+        "robot": Path(spec.robot["path"]).name if spec.robot else "",
     })
     return rec
 
@@ -404,7 +436,7 @@ def _perform(spec: RunSpec, run_dir: Path, rec: dict) -> None:
     task.require_supported()
     result, solver = solve_task(task, spec.optimizer, spec.space, spec.budget_s, spec.seed,
                                 failure_cost=spec.failure_cost, params=spec.params, goal_order=spec.goal_order,
-                                trace_path=run_dir / "trace.csv")
+                                trace_path=run_dir / "trace.csv", robot=spec.load_robot())
     if result.stopped == "interrupted":
         raise KeyboardInterrupt
     if result.stopped == "unreachable":  # the precheck: no base reaches some goal, nothing was searched
@@ -419,7 +451,7 @@ def _perform(spec: RunSpec, run_dir: Path, rec: dict) -> None:
                            notes=f"drake_bpo {spec.optimizer} on {spec.space}, seed {spec.seed}, "
                                  f"budget {spec.budget_s:g} s CPU")
         write_solution(solution, run_dir / "solution.json")
-        report = validate(task, solution)
+        report = validate(task, solution, robot=solver.spec)
         rec["valid"] = bool(report.valid)
         rec["invalid_reasons"] = "; ".join(report.reasons)
 
@@ -1002,7 +1034,7 @@ def bench_cli(args) -> int:
     if unknown:
         print(f"{prog}: error: unknown optimizer(s) {unknown}; choose from {names}", file=sys.stderr)
         return 2
-    from drake_bpo.optimizers.run import usage_problem
+    from drake_bpo.optimizers.run import robot_arguments, robot_of, usage_problem
 
     problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, wall_limit=args.wall_limit)
     if not problem and args.workers is not None and args.workers < 1:
@@ -1010,6 +1042,7 @@ def bench_cli(args) -> int:
     if problem:
         print(f"{prog}: error: {problem}", file=sys.stderr)
         return 2
+    robot_of(args)  # a bad robot file fails here, once, not in every run; its assumptions said once
     tasks = expand_tasks(args.tasks)
     seeds = parse_seeds(args.seeds)
     optimizers = list(dict.fromkeys(args.optimizers))
@@ -1024,7 +1057,7 @@ def bench_cli(args) -> int:
             return 2
     specs = [RunSpec(t, o, sp, s, args.budget,
                      args.failure_cost if args.failure_cost is not None else default_failure_cost(task_set_of_file(t)),
-                     params[o], getattr(args, "goal_order", "task"))
+                     params[o], getattr(args, "goal_order", "task"), robot_arguments(args))
              for t in tasks for o in optimizers for sp in spaces for s in seeds]
     out: Path = args.out
     where = f"on Ray at {args.ray}" if args.ray else f"{args.workers or os.cpu_count()} local workers"
