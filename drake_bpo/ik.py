@@ -47,21 +47,27 @@ TWO_PI = 2.0 * math.pi
 
 
 def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: float = -1.0,
-          s4: float = -1.0) -> Callable[[np.ndarray], np.ndarray]:
+          s4: float = -1.0, offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Callable[[np.ndarray], np.ndarray]:
     """One flip map: of an arm with a roll–pitch–roll wrist, or with ``parallel`` of one whose J2, J3
     and J4 are parallel (a UR-style wrist). ``s3``, ``s4``: the sense of J3's and J4's axis relative to
-    J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis."""
+    J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis.
+    ``offsets`` (α0, β0, γ0) [rad]: the angles about J2's axis at q = 0 from J1's axis to the upper arm
+    (J2 → J3), from the upper arm to the forearm (J3 → J4) and, for ``parallel``, from the forearm to
+    the wrist (J4 → TCP): 0 for an arm upright and straight at q = 0 (the bundled robot), α0 = π/2
+    for one that stretches out horizontally (UR)."""
+    a0, b0, g0 = offsets
+
     def f(q: np.ndarray) -> np.ndarray:
         q = np.array(q, float)
         if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle (J4 keeps the pitch)
-            phi3 = s3 * q[2]
-            q[1], q[2] = q[1] + phi3, -q[2]
+            phi3 = s3 * q[2] + b0
+            q[1], q[2] = q[1] + phi3, -q[2] - 2 * s3 * b0
             if parallel:
                 q[3] = q[3] + s4 * phi3
         if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored
-            q[0], q[1], q[2] = q[0] + math.pi, -q[1], -q[2]
+            q[0], q[1], q[2] = q[0] + math.pi, -q[1] - 2 * a0, -q[2] - 2 * s3 * b0
             if parallel:  # J4 and J5 mirrored
-                q[3], q[4] = -q[3], -q[4]
+                q[3], q[4] = -q[3] - 2 * s4 * g0, -q[4]
             else:  # J4 turned by π
                 q[3] = q[3] + math.pi
         if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
@@ -71,9 +77,10 @@ def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: 
     return f
 
 
-def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0,
+                  offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
     """The 7 flip maps (every combination of shoulder, elbow and wrist) of an arm of that kind."""
-    return tuple(_flip(s, e, w, parallel, s3, s4)
+    return tuple(_flip(s, e, w, parallel, s3, s4, offsets)
                  for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
 
 
@@ -106,12 +113,81 @@ def wrist_kind(scene: Scene) -> str:
 
 
 def arm_flips(scene: Scene) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
-    """The flip maps of the scene's arm: its kind of wrist and the senses of J3 and J4 against J2."""
+    """The flip maps of the scene's arm: its kind of wrist, the senses of J3 and J4 against J2 and the
+    angles of its links at q = 0 (:func:`zero_offsets`)."""
     axes = _axes(scene)
-    if len(axes) < 4:
+    if len(axes) < 5:
         return POSTURE_FLIPS["spherical"]
     s3, s4 = (float(np.sign(axes[1] @ axes[k])) or 1.0 for k in (2, 3))
-    return posture_flips(wrist_kind(scene) == "parallel", s3, s4)
+    flips = posture_flips(wrist_kind(scene) == "parallel", s3, s4, zero_offsets(scene))
+    if _lateral_offset(scene) < 1e-9:
+        return flips
+    return tuple(_shoulder_turned(f, scene) if "shoulder" in f.__name__ else f for f in flips)
+
+
+def _lateral_offset(scene: Scene) -> float:
+    """How far [m] the arm's plane (J2 → J3 → J4) passes by J1's axis, at q = 0: 0 for the bundled
+    robot, 0.164 m for a UR10 (its shoulder and elbow offsets)."""
+    p1, u1 = _axis_line(scene, 0)
+    u2 = _axes(scene)[1]
+    u2 = u2 / np.linalg.norm(u2)
+    p4 = _axis_line(scene, 3)[0]
+    return float(abs((p4 - p1) @ u2))
+
+
+def _axis_line(scene: Scene, k: int, q: np.ndarray | None = None, context=None) -> tuple[np.ndarray, np.ndarray]:
+    """Joint k's origin and unit axis in W, at q (default 0), the base at the identity."""
+    plant = scene.plant
+    context = context or plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints) if q is None else q))
+    j = scene.robot.joints[k]
+    X = j.frame_on_child().CalcPoseInWorld(context)
+    u = X.rotation() @ np.asarray(j.revolute_axis(), float)
+    return X.translation(), u / np.linalg.norm(u)
+
+
+def _shoulder_turned(flip: Callable[[np.ndarray], np.ndarray], scene: Scene) -> Callable[[np.ndarray], np.ndarray]:
+    """A shoulder flip of an arm whose plane passes by J1's axis: J1 turned by π is then off by
+    2·atan(offset / reach), so J1 is turned on until J4's origin is where it was (forward kinematics
+    on a context of its own)."""
+    context = scene.plant.CreateDefaultContext()
+    o, u = _axis_line(scene, 0, context=context)
+
+    def azimuth(q: np.ndarray) -> np.ndarray:
+        p = _axis_line(scene, 3, q, context)[0] - o
+        return p - u * (p @ u)
+
+    def f(q: np.ndarray) -> np.ndarray:
+        out = flip(q)
+        a, b = azimuth(out), azimuth(np.asarray(q, float))
+        out[0] += math.atan2(u @ np.cross(a, b), a @ b)
+        return out
+    f.__name__ = flip.__name__
+    return f
+
+
+def zero_offsets(scene: Scene) -> tuple[float, float, float]:
+    """(α0, β0, γ0) [rad] of :func:`_flip`: at q = 0, the signed angles about J2's axis from J1's axis
+    to J2 → J3, from there to J3 → J4 and to J4 → TCP (joint origins projected onto the plane normal to
+    J2's axis); an angle below 1e-9 rad (or between a vanishing projection) is 0."""
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    frames = [j.frame_on_child().CalcPoseInWorld(context) for j in scene.robot.joints[:4]]
+    p = [X.translation() for X in frames]
+    u = _axes(scene)[1]
+    u = u / np.linalg.norm(u)
+
+    def angle(a: np.ndarray, b: np.ndarray) -> float:
+        a, b = a - u * (a @ u), b - u * (b @ u)
+        if np.linalg.norm(a) < 1e-9 or np.linalg.norm(b) < 1e-9:
+            return 0.0
+        x = float(math.atan2(u @ np.cross(a, b), a @ b))
+        return 0.0 if abs(x) < 1e-9 else x
+
+    p_tcp = scene.robot.tcp_frame.CalcPoseInWorld(context).translation()
+    v = [_axes(scene)[0], p[2] - p[1], p[3] - p[2], p_tcp - p[3]]
+    return angle(v[0], v[1]), angle(v[1], v[2]), angle(v[2], v[3])
 
 
 def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -596,6 +596,20 @@ def _split_capsules(link: ET.Element, form: str) -> None:
             link.insert(at + k, piece)
 
 
+def _module_filter_groups(robot: ET.Element, spec: RobotSpec) -> None:
+    """Drake's ``<drake:collision_filter_group>`` per pair of neighbouring modules (their links), each
+    ignoring itself: reloaded in Drake (``--robot``), the robot's collisions are filtered as the built-in
+    assembly's are (``RobotInPlant.filter_groups``); other tools ignore these elements."""
+    links = [[el.get("name") for el in robot.iter("link") if el.get("name", "").startswith(f"m{i}_")]
+             for i in range(len(spec.modules))]
+    for i in range(len(links) - 1):
+        name = f"modules_{i}_{i + 1}"
+        group = ET.SubElement(robot, f"{{{DRAKE_NS}}}collision_filter_group", {"name": name})
+        for link in links[i] + links[i + 1]:
+            ET.SubElement(group, f"{{{DRAKE_NS}}}member", {"link": link})
+        ET.SubElement(group, f"{{{DRAKE_NS}}}ignored_collision_filter_group", {"name": name})
+
+
 def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | None = None,
                 capsules: str = "split") -> str:
     """One self-contained URDF of the assembled robot, as well-formed XML in plain URDF (no Drake-only
@@ -606,7 +620,9 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
     Link names are ``m{i}_{module link}`` (i: the module's index in the order); joints, visuals and
     collisions likewise. Link ``base`` is the robot's base frame B (the first module's ``base``
     connector), link ``tcp`` the TCP frame T. Welds become fixed joints; connector frames are folded into
-    the fixed joints' origins. Units: m, rad, kg, kg·m².
+    the fixed joints' origins. Each pair of neighbouring modules is a Drake collision filter group
+    (``drake:collision_filter_group``, which other tools ignore), so that Drake reloading the file
+    checks the same robot pairs as in the built-in assembly. Units: m, rad, kg, kg·m².
 
     Args:
         capsules: "split" (default): each capsule becomes a cylinder of its radius and length in the same
@@ -655,6 +671,7 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
         ET.SubElement(j, "parent", {"link": p_link})
         ET.SubElement(j, "child", {"link": c_link})
         ET.SubElement(j, "origin", _origin_attrs(X_P_out @ X_C_in.inverse()))
+    _module_filter_groups(robot, spec)
     tcp_link, X_L_tcp = frames[-1][spec.modules[-1].tcp]
     ET.SubElement(robot, "link", {"name": "tcp"})
     j = ET.SubElement(robot, "joint", {"name": "tcp_joint", "type": "fixed"})

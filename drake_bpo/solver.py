@@ -272,8 +272,13 @@ class TaskSolver:
             clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
         except RuntimeError:  # FCL's GJK failed on a touching pair: cannot be shown clear
             return False
-        d, robot = clearance.distances(), clearance.robot_indices()
-        return not any(d[k] < 0 and robot[k] in self._base_bodies for k in range(len(d)))
+        from pydrake.planning import RobotCollisionType
+
+        # obstacles only: at q = 0 an arm may be folded onto its pedestal (a Jaco), which says nothing
+        # about the configurations it will take
+        d, robot, kinds = clearance.distances(), clearance.robot_indices(), clearance.collision_types()
+        env = RobotCollisionType.kEnvironmentCollision
+        return not any(d[k] < 0 and robot[k] in self._base_bodies and kinds[k] == env for k in range(len(d)))
 
     def cheap_reject(self, X_WB: RigidTransform) -> str:
         """The reach stage: '' when every goal passes the reach tests from X_WB and the pedestal is

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -208,6 +209,7 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
     if root.tag != "robot":
         raise RobotError(path, "", f"expected a URDF <robot>, but the root element is <{root.tag}>")
     _drop_world(root)
+    _unique_materials(root)
     package_map = _package_map(path, package_paths)
     _resolve_meshes(root, path, package_map)
     ET.register_namespace("drake", "http://drake.mit.edu")
@@ -215,6 +217,8 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
     links = [el.get("name") for el in root.iter("link")]
     geometric = {el.get("name") for el in root.iter("link") if el.find("visual") is not None or el.find("collision") is not None}
     plant = MultibodyPlant(0.0)
+    scene_graph = SceneGraph()  # kept alive with the plant: it holds a pointer
+    plant.RegisterAsSourceForSceneGraph(scene_graph)  # so that geometry errors surface here too
     parser = Parser(plant)
     try:
         with _quiet_drake():
@@ -283,6 +287,23 @@ def _drop_world(root: ET.Element) -> None:
             ends = {el.find(t).get("link") for t in ("parent", "child") if el.find(t) is not None}
             if "world" in ends:
                 root.remove(el)
+
+
+def _unique_materials(root: ET.Element) -> None:
+    """Rename a visual's ``<material name>`` that an earlier one defined otherwise (``name_2``, …):
+    URDF lets it redefine the name, Drake refuses."""
+    seen: dict[str, bytes] = {}
+    for material in root.iter("material"):
+        name = material.get("name")
+        if not name or not len(material):  # a reference to a named material
+            continue
+        body = b"".join(ET.tostring(el) for el in material)
+        k, unique = 1, name
+        while unique in seen and seen[unique] != body:
+            k += 1
+            unique = f"{name}_{k}"
+        seen[unique] = body
+        material.set("name", unique)
 
 
 def _package_map(path: Path, package_paths) -> PackageMap:

@@ -9,6 +9,7 @@ from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
 from drake_bpo.ik import POSTURE_FLIPS, angular_distance, wrist_kind
+from drake_bpo.robot import one_turn
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
 from tests.conftest import first_pose, ik_feasible
@@ -52,6 +53,12 @@ def test_the_postures_do_not_depend_on_what_was_solved_before(feasible):
 def test_the_posture_search_finds_what_a_long_random_search_finds(feasible):
     """Against 60 uniform random starts of the same pose program at the same base: no posture missed."""
     solver, X_WB, _ = feasible
+    assert_no_posture_missed(solver, X_WB)
+
+
+def assert_no_posture_missed(solver, X_WB) -> None:
+    """Every posture that 60 uniform random starts of each goal's pose program find at X_WB, the
+    solver's posture search finds too (also used for the URDF arms, tests/test_urdf_robot.py)."""
     ik = solver.ik
     lim = solver.scene.limits
     rng = np.random.default_rng(7)
@@ -60,7 +67,7 @@ def test_the_posture_search_finds_what_a_long_random_search_finds(feasible):
         assert found and solves <= ik.options.starts + ik.options.flip_solves
         prog = ik._program(i, False)
         long: list[np.ndarray] = []
-        for q0 in rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi), (60, 6)):
+        for q0 in rng.uniform(*one_turn(lim.q_lower, lim.q_upper), (60, 6)):
             q = prog.solve(X_WB, q0)
             if q is not None and not any(angular_distance(q, p) < ik.options.distinct for p in long):
                 long.append(q)
