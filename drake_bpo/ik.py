@@ -114,13 +114,17 @@ def wrist_kind(scene: Scene) -> str:
 
 def arm_flips(scene: Scene) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
     """The flip maps of the scene's arm: its kind of wrist, the senses of J3 and J4 against J2 and the
-    angles of its links at q = 0 (:func:`zero_offsets`)."""
+    angles of its links at q = 0 (:func:`zero_offsets`); for a robot whose description asks for it
+    (``shoulder_offset_flip``: a URDF arm) and whose arm plane passes by J1's axis, shoulder flips that
+    turn J1 on by the offset's angle (:func:`_shoulder_turned`). The bundled robot keeps the maps its
+    results were measured with (its plane passes 0.1 m by J1's axis, so the correction would move its
+    shoulder-flip starts by ~0.14 rad)."""
     axes = _axes(scene)
     if len(axes) < 5:
         return POSTURE_FLIPS["spherical"]
     s3, s4 = (float(np.sign(axes[1] @ axes[k])) or 1.0 for k in (2, 3))
     flips = posture_flips(wrist_kind(scene) == "parallel", s3, s4, zero_offsets(scene))
-    if _lateral_offset(scene) < 1e-9:
+    if not scene.spec.shoulder_offset_flip or _lateral_offset(scene) < 1e-9:
         return flips
     return tuple(_shoulder_turned(f, scene) if "shoulder" in f.__name__ else f for f in flips)
 

@@ -125,6 +125,9 @@ class RobotSpec:
         return conns, base
 
     # ---- the robot-description interface (shared with drake_bpo.urdf_robot.UrdfRobot) -------------
+    #: IK: keep the flip maps this robot's results were measured with (``drake_bpo.ik.arm_flips``)
+    shoulder_offset_flip = False
+
     @property
     def name(self) -> str:
         """How messages name the robot: the module set and the order."""
@@ -274,6 +277,9 @@ def _add_modules(plant: MultibodyPlant, spec: RobotSpec, parent_frame: Frame | N
 class RobotDescription(Protocol):
     """What the scene, the solver and the validator need of a robot, whether assembled from modules
     (:class:`RobotSpec`) or read from a URDF file (:class:`drake_bpo.urdf_robot.UrdfRobot`)."""
+
+    #: whether the IK's shoulder flips allow for an arm plane offset from J1's axis
+    shoulder_offset_flip: bool
 
     @property
     def name(self) -> str: ...
@@ -545,6 +551,8 @@ _RENAMED = {"link": {"visual": "name", "collision": "name", "material": "name"},
 CAPSULE_FORMS = ("split", "drake")
 
 DRAKE_NS = "http://drake.mit.edu"
+#: drake_bpo's own URDF elements (``drake_bpo.urdf_robot``), ignored by other tools
+DRAKE_BPO_NS = "https://drake-bpo.invalid/urdf"
 
 
 def _xml_comment(text: str) -> str:
@@ -672,6 +680,9 @@ def export_urdf(spec: RobotSpec, path: str | Path | None = None, name: str | Non
         ET.SubElement(j, "child", {"link": c_link})
         ET.SubElement(j, "origin", _origin_attrs(X_P_out @ X_C_in.inverse()))
     _module_filter_groups(robot, spec)
+    # reloaded through --robot, the IK uses the bundled robot's flip maps (drake_bpo.ik.arm_flips)
+    ET.register_namespace("drake_bpo", DRAKE_BPO_NS)
+    ET.SubElement(robot, f"{{{DRAKE_BPO_NS}}}ik", {"flips": "bundled"})
     tcp_link, X_L_tcp = frames[-1][spec.modules[-1].tcp]
     ET.SubElement(robot, "link", {"name": "tcp"})
     j = ET.SubElement(robot, "joint", {"name": "tcp_joint", "type": "fixed"})

@@ -50,7 +50,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, RevoluteJoint
 
 from drake_bpo.errors import RobotError, UnsupportedError
-from drake_bpo.robot import LIMITS_UNITS, RobotInPlant, read_limits
+from drake_bpo.robot import DRAKE_BPO_NS, LIMITS_UNITS, RobotInPlant, read_limits
 # Drake's parser warns about every ROS/Gazebo element it ignores (transmission interfaces, plugins):
 # those stay off stderr while parsing; parse errors still raise.
 from drake_bpo.timing import _quiet_drake
@@ -91,6 +91,7 @@ class UrdfRobot:
         parts: per part (see the module doc), the names of its links.
         link_parent: link name -> its parent link's name (the root has none).
         assumptions: what was assumed for limits the files do not give, one sentence each.
+        shoulder_offset_flip: see below.
     """
 
     path: Path
@@ -104,6 +105,10 @@ class UrdfRobot:
     parts: tuple[tuple[str, ...], ...]
     link_parent: tuple[tuple[str, str], ...]
     assumptions: tuple[str, ...] = ()
+    #: IK: shoulder flips that allow for an arm plane offset from J1's axis (``drake_bpo.ik.arm_flips``);
+    #: False for a robot exported by ``drake-bpo robot --urdf`` (its ``<drake_bpo:ik flips="bundled">``),
+    #: which so reproduces the bundled robot's results
+    shoulder_offset_flip: bool = True
 
     # ---- the robot-description interface (drake_bpo.robot.RobotDescription) ----------------------
     @property
@@ -209,6 +214,7 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
     if root.tag != "robot":
         raise RobotError(path, "", f"expected a URDF <robot>, but the root element is <{root.tag}>")
     _drop_world(root)
+    bundled_flips = _take_ik_hint(root)
     _unique_materials(root)
     package_map = _package_map(path, package_paths)
     _resolve_meshes(root, path, package_map)
@@ -267,7 +273,7 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
                  for j in plant.GetJointIndices(inst) if plant.get_joint(j).parent_body().model_instance() == inst}
     return UrdfRobot(path, tcp, Path(limits) if limits is not None else None, text,
                      hashlib.sha256(raw).hexdigest(), limits_sha, joint_limits, roots[0].name(), parts,
-                     tuple(parent_of.items()), assumptions)
+                     tuple(parent_of.items()), assumptions, not bundled_flips)
 
 
 def _default_tcp(links: list[str], last: set[str], geometric: set[str]) -> str:
@@ -287,6 +293,16 @@ def _drop_world(root: ET.Element) -> None:
             ends = {el.find(t).get("link") for t in ("parent", "child") if el.find(t) is not None}
             if "world" in ends:
                 root.remove(el)
+
+
+def _take_ik_hint(root: ET.Element) -> bool:
+    """Remove ``<drake_bpo:ik flips="bundled"/>`` (written by :func:`drake_bpo.robot.export_urdf`);
+    True when it was there."""
+    found = False
+    for el in root.findall(f"{{{DRAKE_BPO_NS}}}ik"):
+        found = found or el.get("flips") == "bundled"
+        root.remove(el)
+    return found
 
 
 def _unique_materials(root: ET.Element) -> None:
