@@ -276,7 +276,12 @@ def scene_html(data: SolveFolder, *, port: int | None = 0) -> str:
     from drake_bpo.space import pose_from_xyz_rotvec
     from drake_bpo.viz import Viewer, new_meshcat
 
-    viewer = Viewer(data.task, meshcat=new_meshcat(port, quiet=True))
+    robot = None
+    if data.run.get("robot"):  # a URDF robot: run.json holds the arguments it was loaded with
+        from drake_bpo.urdf_robot import load_robot
+
+        robot = load_robot(**data.run["robot"])
+    viewer = Viewer(data.task, meshcat=new_meshcat(port, quiet=True), spec=robot)
     viewer.show_solution(data.best, file=data.folder / data.placements[0].solution)
     for p in data.placements[1:]:
         viewer.show_ghost_base(pose_from_xyz_rotvec([*p.base_xyz_m, *p.base_rotvec_rad]), ghost_label(p.rank), ghost_rgba(p.rank))

@@ -479,3 +479,18 @@ def _resolve_limits(path: Path, root: ET.Element, plant: MultibodyPlant, chain, 
         notes.append(f"{path.name}: no torque limit for {', '.join(no_tau)}: assumed unlimited, so a task's torque "
                      "constraint goes unchecked for them (give them with --limits FILE.yaml)")
     return tuple(out), tuple(notes)
+
+
+def example_robots() -> Path | None:
+    """``share/example-robot-data/robots`` of the installed example-robot-data wheel (PyPI, the optional
+    ``[robots]`` dependency: UR3/5/10, Kinova, Panda, … URDF files with their meshes), or None."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        return None
+    for f in dist.files or ():
+        if str(f).endswith("share/example-robot-data/package.xml"):
+            return Path(dist.locate_file(f)).parent / "robots"
+    return None

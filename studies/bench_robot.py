@@ -42,16 +42,10 @@ MODULAR = "modular"
 
 def default_urdf() -> Path | None:
     """UR10 of the installed example-robot-data (the optional ``[robots]`` dependency), or None."""
-    from importlib import metadata
+    from drake_bpo.urdf_robot import example_robots
 
-    try:
-        dist = metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        return None
-    for f in dist.files or ():
-        if str(f).endswith("robots/ur_description/urdf/ur10_robot.urdf"):
-            return Path(dist.locate_file(f))
-    return None
+    robots = example_robots()
+    return None if robots is None else robots / "ur_description/urdf/ur10_robot.urdf"
 
 
 def eval_cpu(trace: Path) -> list[float]:

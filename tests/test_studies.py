@@ -98,3 +98,26 @@ def test_motion_failures_replays_bench_solvers_draws():
         expected += [rng.uniform(lo, hi) for _ in range(n)]
     np.testing.assert_array_equal(np.array(replay_bases(df)), np.array(expected))
     assert list(success_sample(df, 2).index) == [0, 2]  # one repaired success, one straight
+
+
+def test_bench_robot_runs_both_robots_and_prints_its_figures(tmp_path):
+    from drake_bpo.urdf_robot import example_robots
+
+    if example_robots() is None:
+        import pytest
+
+        pytest.skip("example-robot-data is not installed (the optional test dependency: pip install -e '.[robots]')")
+    out = tmp_path / "robot"
+    cmd = [sys.executable, str(ROOT / "studies" / "bench_robot.py"), "--tasks", str(example_task_path()),
+           "--optimizer", "random", "--space", "xyz", "--budget", "2", "--workers", "1", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    table = pd.read_csv(out / "bench_robot.csv")
+    assert list(table.robot) == ["modular", "ur10_robot.urdf"]
+    assert (table.tasks == 1).all() and table.feasible.between(0, 1).all()
+    records = sorted((out / "runs").glob("*/result.json"))
+    assert sorted(json.loads(r.read_text())["robot"] for r in records) == ["", "ur10_robot.urdf"]
+    assert "median eval CPU [s]" in proc.stdout and "ur10_robot.urdf" in proc.stdout
+    stamps = [r.stat().st_mtime_ns for r in records]
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)  # resumes: nothing to run
+    assert again.returncode == 0 and [r.stat().st_mtime_ns for r in records] == stamps, again.stdout + again.stderr

@@ -9,7 +9,6 @@ import json
 import subprocess
 import sys
 from dataclasses import replace
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -27,25 +26,13 @@ from drake_bpo.solution import load_solution, write_solution
 from drake_bpo.solver import TaskSolver
 from drake_bpo.study.runner import RunSpec
 from drake_bpo.task import load_task
-from drake_bpo.urdf_robot import ASSUMED_RAMP_S, load_robot
+from drake_bpo.urdf_robot import ASSUMED_RAMP_S, example_robots, load_robot
 from drake_bpo.validate import validate
 from tests.conftest import box_task_dict, first_pose, ik_feasible
 from tests.test_ik import assert_no_posture_missed
 
 
-def _robots_folder() -> Path | None:
-    """``share/example-robot-data/robots`` of the installed example-robot-data wheel, or None."""
-    try:
-        dist = metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        return None
-    for f in dist.files or ():
-        if str(f).endswith("share/example-robot-data/package.xml"):
-            return Path(dist.locate_file(f)).parent / "robots"
-    return None
-
-
-ROBOTS = _robots_folder()
+ROBOTS = example_robots()
 needs_robots = pytest.mark.skipif(ROBOTS is None, reason="example-robot-data is not installed (the optional "
                                                          "test dependency: pip install -e '.[robots]')")
 KINOVA_TCP = "j2s6s200_end_effector"

@@ -186,7 +186,9 @@ def robot_arguments(args) -> dict:
     path = getattr(args, "robot", None)
     if path is None:
         return {}
-    return {"path": str(path), "tcp": args.tcp, "limits": None if args.limits is None else str(args.limits),
+    # absolute paths: run.json and the bench's runs load the robot again from elsewhere
+    return {"path": str(Path(path).resolve()), "tcp": args.tcp,
+            "limits": None if args.limits is None else str(Path(args.limits).resolve()),
             "package_paths": [str(p) for p in args.package_path or []]}
 
 
@@ -307,7 +309,8 @@ def solve_cli(args) -> int:
                                "params": params, "evaluations": len(result.trace), "stopped": result.stopped,
                                "cpu_s": result.cpu_time, "success": result.success,
                                "objective": args.objective,
-                               "robust_objective": objective.to_json() if objective else None}
+                               "robust_objective": objective.to_json() if objective else None,
+                               **({"robot": robot_arguments(args)} if robot_arguments(args) else {})}
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
     if result.stopped == "unreachable":
