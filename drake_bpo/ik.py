@@ -47,23 +47,29 @@ TWO_PI = 2.0 * math.pi
 
 
 def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: float = -1.0,
-          s4: float = -1.0, offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Callable[[np.ndarray], np.ndarray]:
+          s4: float = -1.0, offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+          lengths: tuple[float, float] | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """One flip map: of an arm with a roll–pitch–roll wrist, or with ``parallel`` of one whose J2, J3
     and J4 are parallel (a UR-style wrist). ``s3``, ``s4``: the sense of J3's and J4's axis relative to
     J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis.
     ``offsets`` (α0, β0, γ0) [rad]: the angles about J2's axis at q = 0 from J1's axis to the upper arm
     (J2 → J3), from the upper arm to the forearm (J3 → J4) and, for ``parallel``, from the forearm to
     the wrist (J4 → TCP): 0 for an arm upright and straight at q = 0 (the bundled robot), α0 = π/2
-    for one that stretches out horizontally (UR)."""
+    for one that stretches out horizontally (UR). ``lengths`` (L1, L2) [m]: the upper arm and the
+    forearm (to the wrist) in that plane; given, the elbow flip swings J2 by twice the angle ψ between
+    the upper arm and the shoulder–wrist line, which keeps the wrist where it was; None swings it by
+    the elbow angle (2ψ for equal lengths)."""
     a0, b0, g0 = offsets
 
     def f(q: np.ndarray) -> np.ndarray:
         q = np.array(q, float)
         if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle (J4 keeps the pitch)
             phi3 = s3 * q[2] + b0
-            q[1], q[2] = q[1] + phi3, -q[2] - 2 * s3 * b0
+            swing = phi3 if lengths is None else 2 * math.atan2(lengths[1] * math.sin(phi3),
+                                                                  lengths[0] + lengths[1] * math.cos(phi3))
+            q[1], q[2] = q[1] + swing, -q[2] - 2 * s3 * b0
             if parallel:
-                q[3] = q[3] + s4 * phi3
+                q[3] = q[3] + s4 * (2 * phi3 - swing)
         if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored
             q[0], q[1], q[2] = q[0] + math.pi, -q[1] - 2 * a0, -q[2] - 2 * s3 * b0
             if parallel:  # J4 and J5 mirrored
@@ -78,9 +84,10 @@ def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: 
 
 
 def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0,
-                  offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+                  offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  lengths: tuple[float, float] | None = None) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
     """The 7 flip maps (every combination of shoulder, elbow and wrist) of an arm of that kind."""
-    return tuple(_flip(s, e, w, parallel, s3, s4, offsets)
+    return tuple(_flip(s, e, w, parallel, s3, s4, offsets, lengths)
                  for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
 
 
@@ -115,18 +122,35 @@ def wrist_kind(scene: Scene) -> str:
 def arm_flips(scene: Scene) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
     """The flip maps of the scene's arm: its kind of wrist, the senses of J3 and J4 against J2 and the
     angles of its links at q = 0 (:func:`zero_offsets`); for a robot whose description asks for it
-    (``shoulder_offset_flip``: a URDF arm) and whose arm plane passes by J1's axis, shoulder flips that
-    turn J1 on by the offset's angle (:func:`_shoulder_turned`). The bundled robot keeps the maps its
-    results were measured with (its plane passes 0.1 m by J1's axis, so the correction would move its
-    shoulder-flip starts by ~0.14 rad)."""
+    (``kinematic_flips``: a URDF arm), elbow flips from its link lengths (:func:`_arm_lengths`) and,
+    when its arm plane passes by J1's axis, shoulder flips that turn J1 on by the offset's angle
+    (:func:`_shoulder_turned`). The bundled robot keeps the maps its results were measured with (its
+    plane passes 0.1 m by J1's axis and its links differ, so the corrections would move its flip
+    starts by ~0.1 rad)."""
     axes = _axes(scene)
     if len(axes) < 5:
         return POSTURE_FLIPS["spherical"]
     s3, s4 = (float(np.sign(axes[1] @ axes[k])) or 1.0 for k in (2, 3))
-    flips = posture_flips(wrist_kind(scene) == "parallel", s3, s4, zero_offsets(scene))
-    if not scene.spec.shoulder_offset_flip or _lateral_offset(scene) < 1e-9:
+    parallel = wrist_kind(scene) == "parallel"
+    if not scene.spec.kinematic_flips:
+        return posture_flips(parallel, s3, s4, zero_offsets(scene))
+    flips = posture_flips(parallel, s3, s4, zero_offsets(scene), _arm_lengths(scene))
+    if _lateral_offset(scene) < 1e-9:
         return flips
     return tuple(_shoulder_turned(f, scene) if "shoulder" in f.__name__ else f for f in flips)
+
+
+def _arm_lengths(scene: Scene) -> tuple[float, float]:
+    """(L1, L2) [m] of :func:`_flip`: J2 → J3 and J3 → J4 (J3 → J5 for a spherical wrist, whose centre
+    J5 is on), projected onto the plane normal to J2's axis, at q = 0."""
+    u = _axes(scene)[1]
+    u = u / np.linalg.norm(u)
+    p = [_axis_line(scene, k)[0] for k in range(5)]
+    wrist = p[3] if wrist_kind(scene) == "parallel" else p[4]
+
+    def planar(v: np.ndarray) -> float:
+        return float(np.linalg.norm(v - u * (v @ u)))
+    return planar(p[2] - p[1]), planar(wrist - p[2])
 
 
 def _lateral_offset(scene: Scene) -> float:
@@ -396,8 +420,15 @@ class GoalIK:
 
     def canonical(self, q: np.ndarray) -> np.ndarray:
         """q with each joint moved by multiples of 2π as near 0 as its limits allow [rad]: the one
-        representative of a posture and its 2π twins."""
-        return shift_near(q, np.zeros_like(q), self._lower, self._upper)
+        representative of a posture and its 2π twins (inside a range that leaves out 0, such as
+        [0.8, 5.5], the twin inside it)."""
+        out = shift_near(q, np.zeros_like(q), self._lower, self._upper)
+        for k in np.flatnonzero((out < self._lower) | (out > self._upper)):
+            for twin in (out[k] + TWO_PI, out[k] - TWO_PI):
+                if self._lower[k] <= twin <= self._upper[k]:
+                    out[k] = twin
+                    break
+        return out
 
     def accepts(self, i: int, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         """True when q [rad] at base X_WB puts the TCP where goal i's posture search aims (inside

@@ -126,7 +126,7 @@ class RobotSpec:
 
     # ---- the robot-description interface (shared with drake_bpo.urdf_robot.UrdfRobot) -------------
     #: IK: keep the flip maps this robot's results were measured with (``drake_bpo.ik.arm_flips``)
-    shoulder_offset_flip = False
+    kinematic_flips = False
 
     @property
     def name(self) -> str:
@@ -278,8 +278,8 @@ class RobotDescription(Protocol):
     """What the scene, the solver and the validator need of a robot, whether assembled from modules
     (:class:`RobotSpec`) or read from a URDF file (:class:`drake_bpo.urdf_robot.UrdfRobot`)."""
 
-    #: whether the IK's shoulder flips allow for an arm plane offset from J1's axis
-    shoulder_offset_flip: bool
+    #: whether the IK's flips follow the kinematics (link lengths, a shoulder offset from J1), drake_bpo.ik.arm_flips
+    kinematic_flips: bool
 
     @property
     def name(self) -> str: ...

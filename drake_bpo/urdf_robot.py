@@ -91,7 +91,7 @@ class UrdfRobot:
         parts: per part (see the module doc), the names of its links.
         link_parent: link name -> its parent link's name (the root has none).
         assumptions: what was assumed for limits the files do not give, one sentence each.
-        shoulder_offset_flip: see below.
+        kinematic_flips: see below.
     """
 
     path: Path
@@ -105,10 +105,10 @@ class UrdfRobot:
     parts: tuple[tuple[str, ...], ...]
     link_parent: tuple[tuple[str, str], ...]
     assumptions: tuple[str, ...] = ()
-    #: IK: shoulder flips that allow for an arm plane offset from J1's axis (``drake_bpo.ik.arm_flips``);
+    #: IK: flip maps from the kinematics: link lengths, a shoulder offset from J1 (``drake_bpo.ik.arm_flips``);
     #: False for a robot exported by ``drake-bpo robot --urdf`` (its ``<drake_bpo:ik flips="bundled">``),
     #: which so reproduces the bundled robot's results
-    shoulder_offset_flip: bool = True
+    kinematic_flips: bool = True
 
     # ---- the robot-description interface (drake_bpo.robot.RobotDescription) ----------------------
     @property
@@ -238,14 +238,17 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
         raise RobotError(path, "link", f"expected one root link, but {[b.name() for b in roots]} have no parent joint")
     plant.WeldFrames(plant.world_frame(), roots[0].body_frame())
     actuated = [plant.get_joint(j) for j in plant.GetJointIndices(inst) if plant.get_joint(j).num_velocities() > 0]
+    revolute = [j for j in actuated if isinstance(j, RevoluteJoint)]
+    if len(revolute) == 7:
+        others = [j.name() for j in actuated if j not in revolute]
+        raise UnsupportedError(f"{path}: a 7-axis arm (joints {', '.join(j.name() for j in revolute)}"
+                               + (f"; and {', '.join(others)}" if others else "") + "): redundant, with infinitely "
+                               f"many IK solutions per goal; drake_bpo's IK handles {AXES}-axis arms only (see README, "
+                               "'Your own arm')")
     for j in actuated:
         if not isinstance(j, RevoluteJoint):
             raise RobotError(path, f"joint[{j.name()}]", f"a {j.type_name()} joint; drake_bpo handles revolute arms only")
     names = [j.name() for j in actuated]
-    if len(actuated) == 7:
-        raise UnsupportedError(f"{path}: a 7-axis arm (joints {', '.join(names)}): redundant, with infinitely many "
-                               f"IK solutions per goal; drake_bpo's IK handles {AXES}-axis arms only (see README, "
-                               f"'Your own arm')")
     if len(actuated) != AXES:
         raise UnsupportedError(f"{path}: {len(actuated)} actuated joints ({', '.join(names) or 'none'}); drake_bpo "
                                f"handles {AXES}-axis arms only")

@@ -149,6 +149,13 @@ def test_kinova_is_a_six_axis_arm_with_a_spherical_wrist(kinova):
     assert wrist_kind(scene) == "spherical"
 
 
+@needs_robots
+@pytest.mark.parametrize("file", ["xarm_description/urdf/xarm7.urdf", "panda_description/urdf/panda.urdf"])
+def test_real_seven_axis_arms_are_clear_errors(file):
+    with pytest.raises(UnsupportedError, match=rf"{file}: a 7-axis arm \(joints .*\): redundant"):
+        load_robot(ROBOTS / file)
+
+
 def test_a_seven_axis_arm_is_a_clear_error(tmp_path):
     path = tmp_path / "arm7.urdf"
     path.write_text(chain_urdf(7))
@@ -248,12 +255,10 @@ def test_ur10_ik_misses_no_posture(ur10_solved):
 
 
 @needs_robots
-@pytest.mark.xfail(strict=True, reason="known gap: the elbow flip swings J2 by the elbow angle, exact only for "
-                   "equal upper arm and forearm; the Jaco's differ (0.41 m, 0.21 m + wrist), so its flip starts land "
-                   "on postures already found and the 10 flip solves run out before every wrist flip is tried")
 def test_kinova_ik_misses_no_posture(kinova, tmp_path):
-    """The Jaco's zero configuration is folded (forearm back along the upper arm, β0 = π) and three of
-    its joints range over less than a turn."""
+    """The Jaco's zero configuration is folded (forearm back along the upper arm, β0 = π), its upper
+    arm and forearm differ (the elbow flip from the link lengths) and three of its joints range over
+    less than a turn that leaves out 0 (flip starts moved into it by 2π)."""
     down = [[1.0, 0.0, 0.0, 0.45], [0.0, -1.0, 0.0, 0.1], [0.0, 0.0, -1.0, 0.3], [0.0, 0.0, 0.0, 1.0]]
     side = [[0.0, 0.0, 1.0, 0.2], [0.0, 1.0, 0.0, -0.4], [-1.0, 0.0, 0.0, 0.5], [0.0, 0.0, 0.0, 1.0]]
     task_file = tmp_path / "near.json"
