@@ -3,7 +3,8 @@
 Built once per process and task; a base pose is set per query through the virtual base joints
 (prismatic x, y, z in world, then a roll-pitch-yaw ball joint), so nothing is rebuilt per base pose.
 
-Frames: W world, B the robot's base (its first module's ``base`` connector), T the TCP.
+Frames: W world, B the robot's base (its first module's ``base`` connector, or a URDF arm's root link),
+T the TCP.
 Configurations: ``q_full`` is the plant's whole position vector (base joints and arm joints);
 ``q`` is the arm's joint vector J1..Jn [rad]. :meth:`Scene.full_q` and :meth:`Scene.arm_q` convert.
 Drake objects do not pickle: each worker process builds its own Scene.
