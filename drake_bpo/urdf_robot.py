@@ -38,6 +38,7 @@ import json
 import math
 import os
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -174,16 +175,16 @@ class UrdfRobot:
                     f"not for {self.path.name}")
         for key, what in (("sha256", "URDF file"), ("tcp", "TCP frame"), ("limitsSha256", "limits file")):
             if theirs.get(key) != mine[key]:
-                return (f"the solution is for another robot: its {what} is {theirs.get('urdf') if key == 'sha256' else ''}"
-                        f"{' ' if key == 'sha256' else ''}{_short(theirs.get(key))}, this one's "
-                        f"{self.path.name + ' ' if key == 'sha256' else ''}{_short(mine[key])}")
+                return (f"the solution is for another robot: its {what} is {_described(theirs, key)}, this one's "
+                        f"{_described(mine, key)}")
         return ""
 
 
-def _short(value) -> str:
-    if value is None:
-        return "none"
-    return f"sha256 {value[:12]}…" if len(value) == 64 else repr(value)
+def _described(robot: dict, key: str) -> str:
+    """A ``robot`` object's value for ``key`` in a message (a hash shortened, the URDF's name before its hash)."""
+    value = robot.get(key)
+    text = "none" if value is None else f"sha256 {value[:12]}…" if len(value) == 64 else repr(value)
+    return f"{robot.get('urdf')} {text}" if key == "sha256" else text
 
 
 # ---- loading -----------------------------------------------------------------------------------------
@@ -416,7 +417,9 @@ def readable_mesh(source: Path) -> Path:
     import trimesh
 
     try:
-        mesh = trimesh.load(str(source), force="mesh")
+        with warnings.catch_warnings():  # pycollada's NumPy deprecation warnings, not the user's concern
+            warnings.simplefilter("ignore", DeprecationWarning)
+            mesh = trimesh.load(str(source), force="mesh")
     except Exception as e:  # trimesh raises many kinds (ValueError, KeyError, collada's own) on bad files
         raise ValueError(f"cannot convert mesh {source}: {type(e).__name__}: {e}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:

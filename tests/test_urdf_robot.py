@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -133,7 +134,9 @@ def test_collada_collision_meshes_are_converted_once_and_cached(tmp_path, monkey
 
     hull = shape.GetConvexHull()
     extent = np.ptp([hull.vertex(i) for i in range(hull.num_vertices())], axis=0)
-    source = trimesh.load(ROBOTS / "kinova_description/meshes/arm.dae", force="mesh")
+    with warnings.catch_warnings():  # pycollada's NumPy deprecation warnings
+        warnings.simplefilter("ignore", DeprecationWarning)
+        source = trimesh.load(ROBOTS / "kinova_description/meshes/arm.dae", force="mesh")
     np.testing.assert_allclose(extent, source.extents, atol=1e-6)
     assert 0.41 < extent.max() < 0.5
 
