@@ -39,6 +39,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context
 
+from drake_bpo.robot import one_turn
 from drake_bpo.scene import Scene
 from drake_bpo.task import Goal
 
@@ -46,21 +47,33 @@ TWO_PI = 2.0 * math.pi
 
 
 def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: float = -1.0,
-          s4: float = -1.0) -> Callable[[np.ndarray], np.ndarray]:
+          s4: float = -1.0, offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+          lengths: tuple[float, float] | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """One flip map: of an arm with a roll–pitch–roll wrist, or with ``parallel`` of one whose J2, J3
     and J4 are parallel (a UR-style wrist). ``s3``, ``s4``: the sense of J3's and J4's axis relative to
-    J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis."""
+    J2's (+1 the same way, -1 the other), so that ``φ_k = s_k q_k`` are the joint angles about J2's axis.
+    ``offsets`` (α0, β0, γ0) [rad]: the angles about J2's axis at q = 0 from J1's axis to the upper arm
+    (J2 → J3), from the upper arm to the forearm (J3 → J4) and, for ``parallel``, from the forearm to
+    the wrist (J4 → TCP): 0 for an arm upright and straight at q = 0 (the bundled robot), α0 = π/2
+    for one that stretches out horizontally (UR). ``lengths`` (L1, L2) [m]: the upper arm and the
+    forearm (to the wrist) in that plane; given, the elbow flip swings J2 by twice the angle ψ between
+    the upper arm and the shoulder–wrist line, which keeps the wrist where it was; None swings it by
+    the elbow angle (2ψ for equal lengths)."""
+    a0, b0, g0 = offsets
+
     def f(q: np.ndarray) -> np.ndarray:
         q = np.array(q, float)
         if elbow:  # the other elbow: J3 mirrored, J2 swung by the elbow angle (J4 keeps the pitch)
-            phi3 = s3 * q[2]
-            q[1], q[2] = q[1] + phi3, -q[2]
+            phi3 = s3 * q[2] + b0
+            swing = phi3 if lengths is None else 2 * math.atan2(lengths[1] * math.sin(phi3),
+                                                                  lengths[0] + lengths[1] * math.cos(phi3))
+            q[1], q[2] = q[1] + swing, -q[2] - 2 * s3 * b0
             if parallel:
-                q[3] = q[3] + s4 * phi3
+                q[3] = q[3] + s4 * (2 * phi3 - swing)
         if shoulder:  # reach over the top: J1 turned by π, J2 and J3 mirrored
-            q[0], q[1], q[2] = q[0] + math.pi, -q[1], -q[2]
+            q[0], q[1], q[2] = q[0] + math.pi, -q[1] - 2 * a0, -q[2] - 2 * s3 * b0
             if parallel:  # J4 and J5 mirrored
-                q[3], q[4] = -q[3], -q[4]
+                q[3], q[4] = -q[3] - 2 * s4 * g0, -q[4]
             else:  # J4 turned by π
                 q[3] = q[3] + math.pi
         if wrist:  # the other wrist: J4 and J6 turned by π, J5 mirrored
@@ -70,9 +83,11 @@ def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: 
     return f
 
 
-def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
+def posture_flips(parallel: bool, s3: float = -1.0, s4: float = -1.0,
+                  offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  lengths: tuple[float, float] | None = None) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
     """The 7 flip maps (every combination of shoulder, elbow and wrist) of an arm of that kind."""
-    return tuple(_flip(s, e, w, parallel, s3, s4)
+    return tuple(_flip(s, e, w, parallel, s3, s4, offsets, lengths)
                  for s in (False, True) for e in (False, True) for w in (False, True) if s or e or w)
 
 
@@ -105,12 +120,102 @@ def wrist_kind(scene: Scene) -> str:
 
 
 def arm_flips(scene: Scene) -> tuple[Callable[[np.ndarray], np.ndarray], ...]:
-    """The flip maps of the scene's arm: its kind of wrist and the senses of J3 and J4 against J2."""
+    """The flip maps of the scene's arm: its kind of wrist, the senses of J3 and J4 against J2 and the
+    angles of its links at q = 0 (:func:`zero_offsets`); for a robot whose description asks for it
+    (``kinematic_flips``: a URDF arm), elbow flips from its link lengths (:func:`_arm_lengths`) and,
+    when its arm plane passes by J1's axis, shoulder flips that turn J1 on by the offset's angle
+    (:func:`_shoulder_turned`). The bundled robot keeps the maps its results were measured with (its
+    plane passes 0.1 m by J1's axis and its links differ, so the corrections would move its flip
+    starts by ~0.1 rad)."""
     axes = _axes(scene)
-    if len(axes) < 4:
+    if len(axes) < 5:
         return POSTURE_FLIPS["spherical"]
     s3, s4 = (float(np.sign(axes[1] @ axes[k])) or 1.0 for k in (2, 3))
-    return posture_flips(wrist_kind(scene) == "parallel", s3, s4)
+    parallel = wrist_kind(scene) == "parallel"
+    if not scene.spec.kinematic_flips:
+        return posture_flips(parallel, s3, s4, zero_offsets(scene))
+    flips = posture_flips(parallel, s3, s4, zero_offsets(scene), _arm_lengths(scene))
+    if _lateral_offset(scene) < 1e-9:
+        return flips
+    return tuple(_shoulder_turned(f, scene) if "shoulder" in f.__name__ else f for f in flips)
+
+
+def _arm_lengths(scene: Scene) -> tuple[float, float]:
+    """(L1, L2) [m] of :func:`_flip`: J2 → J3 and J3 → J4 (J3 → J5 for a spherical wrist, whose centre
+    J5 is on), projected onto the plane normal to J2's axis, at q = 0."""
+    u = _axes(scene)[1]
+    u = u / np.linalg.norm(u)
+    p = [_axis_line(scene, k)[0] for k in range(5)]
+    wrist = p[3] if wrist_kind(scene) == "parallel" else p[4]
+
+    def planar(v: np.ndarray) -> float:
+        return float(np.linalg.norm(v - u * (v @ u)))
+    return planar(p[2] - p[1]), planar(wrist - p[2])
+
+
+def _lateral_offset(scene: Scene) -> float:
+    """How far [m] the arm's plane (J2 → J3 → J4) passes by J1's axis, at q = 0: 0 for the bundled
+    robot, 0.164 m for a UR10 (its shoulder and elbow offsets)."""
+    p1, u1 = _axis_line(scene, 0)
+    u2 = _axes(scene)[1]
+    u2 = u2 / np.linalg.norm(u2)
+    p4 = _axis_line(scene, 3)[0]
+    return float(abs((p4 - p1) @ u2))
+
+
+def _axis_line(scene: Scene, k: int, q: np.ndarray | None = None, context=None) -> tuple[np.ndarray, np.ndarray]:
+    """Joint k's origin and unit axis in W, at q (default 0), the base at the identity."""
+    plant = scene.plant
+    context = context or plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints) if q is None else q))
+    j = scene.robot.joints[k]
+    X = j.frame_on_child().CalcPoseInWorld(context)
+    u = X.rotation() @ np.asarray(j.revolute_axis(), float)
+    return X.translation(), u / np.linalg.norm(u)
+
+
+def _shoulder_turned(flip: Callable[[np.ndarray], np.ndarray], scene: Scene) -> Callable[[np.ndarray], np.ndarray]:
+    """A shoulder flip of an arm whose plane passes by J1's axis: J1 turned by π is then off by
+    2·atan(offset / reach), so J1 is turned on until J4's origin is where it was (forward kinematics
+    on a context of its own)."""
+    context = scene.plant.CreateDefaultContext()
+    o, u = _axis_line(scene, 0, context=context)
+
+    def azimuth(q: np.ndarray) -> np.ndarray:
+        p = _axis_line(scene, 3, q, context)[0] - o
+        return p - u * (p @ u)
+
+    def f(q: np.ndarray) -> np.ndarray:
+        out = flip(q)
+        a, b = azimuth(out), azimuth(np.asarray(q, float))
+        out[0] += math.atan2(u @ np.cross(a, b), a @ b)
+        return out
+    f.__name__ = flip.__name__
+    return f
+
+
+def zero_offsets(scene: Scene) -> tuple[float, float, float]:
+    """(α0, β0, γ0) [rad] of :func:`_flip`: at q = 0, the signed angles about J2's axis from J1's axis
+    to J2 → J3, from there to J3 → J4 and to J4 → TCP (joint origins projected onto the plane normal to
+    J2's axis); an angle below 1e-9 rad (or between a vanishing projection) is 0."""
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    frames = [j.frame_on_child().CalcPoseInWorld(context) for j in scene.robot.joints[:4]]
+    p = [X.translation() for X in frames]
+    u = _axes(scene)[1]
+    u = u / np.linalg.norm(u)
+
+    def angle(a: np.ndarray, b: np.ndarray) -> float:
+        a, b = a - u * (a @ u), b - u * (b @ u)
+        if np.linalg.norm(a) < 1e-9 or np.linalg.norm(b) < 1e-9:
+            return 0.0
+        x = float(math.atan2(u @ np.cross(a, b), a @ b))
+        return 0.0 if abs(x) < 1e-9 else x
+
+    p_tcp = scene.robot.tcp_frame.CalcPoseInWorld(context).translation()
+    v = [_axes(scene)[0], p[2] - p[1], p[3] - p[2], p_tcp - p[3]]
+    return angle(v[0], v[1]), angle(v[1], v[2]), angle(v[2], v[3])
 
 
 def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -134,7 +239,7 @@ def fixed_starts(count: int, lower: np.ndarray, upper: np.ndarray) -> list[np.nd
     [-π, π]): a scrambled Halton sequence with a fixed seed, the same in every process."""
     from scipy.stats import qmc
 
-    lo, hi = np.maximum(lower, -math.pi), np.minimum(upper, math.pi)
+    lo, hi = one_turn(lower, upper)
     if count <= 0:
         return []
     pts = qmc.Halton(len(lo), scramble=True, seed=20240917).random(count)
@@ -315,8 +420,15 @@ class GoalIK:
 
     def canonical(self, q: np.ndarray) -> np.ndarray:
         """q with each joint moved by multiples of 2π as near 0 as its limits allow [rad]: the one
-        representative of a posture and its 2π twins."""
-        return shift_near(q, np.zeros_like(q), self._lower, self._upper)
+        representative of a posture and its 2π twins (inside a range that leaves out 0, such as
+        [0.8, 5.5], the twin inside it)."""
+        out = shift_near(q, np.zeros_like(q), self._lower, self._upper)
+        for k in np.flatnonzero((out < self._lower) | (out > self._upper)):
+            for twin in (out[k] + TWO_PI, out[k] - TWO_PI):
+                if self._lower[k] <= twin <= self._upper[k]:
+                    out[k] = twin
+                    break
+        return out
 
     def accepts(self, i: int, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
         """True when q [rad] at base X_WB puts the TCP where goal i's posture search aims (inside

@@ -3,7 +3,8 @@
 Built once per process and task; a base pose is set per query through the virtual base joints
 (prismatic x, y, z in world, then a roll-pitch-yaw ball joint), so nothing is rebuilt per base pose.
 
-Frames: W world, B the robot's base (its first module's ``base`` connector), T the TCP.
+Frames: W world, B the robot's base (its first module's ``base`` connector, or a URDF arm's root link),
+T the TCP.
 Configurations: ``q_full`` is the plant's whole position vector (base joints and arm joints);
 ``q`` is the arm's joint vector J1..Jn [rad]. :meth:`Scene.full_q` and :meth:`Scene.arm_q` convert.
 Drake objects do not pickle: each worker process builds its own Scene.
@@ -37,7 +38,7 @@ from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, RevoluteJoint,
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import Context
 
-from drake_bpo.robot import Limits, RobotInPlant, RobotSpec, add_robot, limits_of, robot_spec
+from drake_bpo.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
 from drake_bpo.task import Shape, Task
 
 OBSTACLE_COLOR = np.array([0.8, 0.45, 0.2, 0.6])  # RGBA
@@ -89,7 +90,7 @@ class Scene:
 
     Args:
         task: the task whose obstacles and gravity the scene holds.
-        spec: the robot (module order); default the study's robot.
+        spec: the robot (a module order or a URDF robot); default the study's robot.
         options: collision-checker settings.
         fixed_base: hold the robot at this base pose X_WB (the validator's scene): a query with
             ``X_WB=None`` places the base there. The base stays on the virtual joints rather than
@@ -116,7 +117,7 @@ class Scene:
             of SceneGraph's state, which grows with the obstacles (see the module doc).
     """
 
-    def __init__(self, task: Task, spec: RobotSpec | None = None, options: SceneOptions | None = None,
+    def __init__(self, task: Task, spec: RobotDescription | None = None, options: SceneOptions | None = None,
                  fixed_base: RigidTransform | None = None,
                  base_region: tuple[np.ndarray, np.ndarray] | None = None, progress: bool | None = None):
         t_start = time.perf_counter()
@@ -212,9 +213,9 @@ class Scene:
         return kept
 
     def _module_groups(self) -> list[list]:
-        """Bodies of each pair of neighbouring modules (each module with the next one)."""
-        mods = self.robot.bodies_per_module
-        return [mods[i] + (mods[i + 1] if i + 1 < len(mods) else []) for i in range(len(mods))]
+        """The robot's collision-filter groups: each pair of neighbouring modules, or each URDF link
+        with its parent link (``RobotInPlant.filter_groups``)."""
+        return self.robot.filter_groups
 
     def _exclude_adjacent_modules(self, plant, scene_graph) -> None:
         """SceneGraph filters (used by IK's distance constraints): no collisions between neighbouring
