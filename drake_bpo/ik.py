@@ -154,8 +154,9 @@ def _arm_lengths(scene: Scene) -> tuple[float, float]:
 
 
 def _lateral_offset(scene: Scene) -> float:
-    """How far [m] the arm's plane (J2 → J3 → J4) passes by J1's axis, at q = 0: 0 for the bundled
-    robot, 0.164 m for a UR10 (its shoulder and elbow offsets)."""
+    """How far [m] the arm's plane (J2 → J3 → J4) passes by J1's axis, at q = 0: 0.097 m for the
+    bundled robot (which keeps its measured maps, see :func:`arm_flips`), 0.164 m for a UR10 (its
+    shoulder and elbow offsets)."""
     p1, u1 = _axis_line(scene, 0)
     u2 = _axes(scene)[1]
     u2 = u2 / np.linalg.norm(u2)
