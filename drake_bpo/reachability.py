@@ -14,7 +14,7 @@ finds within the tolerance (a random sample of poses within it, then a local sea
 The best is a lower estimate of the true best, so a goal is only reported unreachable when the estimate
 misses the needed clearance by more than :data:`FLAG_SLACK`. The solver's reach stage uses the verdict
 (``TaskSolver.cheap_reject``), ``solve`` and ``bench`` stop before their budgets, and ``drake-bpo
-inspect`` prints it per goal.
+inspect --reach`` prints it per goal.
 
 Placing the geometry needs no separate scene: the scene's base is free (virtual joints), so the robot
 is put at the reference configuration q = 0 with its base wherever that puts the TCP at the pose; only
@@ -145,7 +145,7 @@ class Precheck:
         return first if len(bad) == 1 else f"{first} (and {len(bad) - 1} more goal(s))"
 
     def report(self) -> str:
-        """One line per goal, for ``drake-bpo inspect``."""
+        """One line per goal, for ``drake-bpo inspect --reach``."""
         labels = ", ".join(g.label for g in self.geometries) or "none"
         lines = [f"TCP-rigid geometry: {labels}"]
         lines += ["  " + g.sentence() for g in self.goals]
