@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.geometry import Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
@@ -254,15 +255,11 @@ def _random_rotation(rng: np.random.Generator, max_angle: float | None) -> Rotat
     axis /= np.linalg.norm(axis)
     bound = math.pi if max_angle is None else max_angle
     angle = bound * rng.uniform() ** (1 / 3)
-    from pydrake.common.eigen_geometry import AngleAxis
-
     return RotationMatrix(AngleAxis(angle, axis))
 
 
 def _offset(x: np.ndarray) -> RigidTransform:
     """The pose (rotation vector x[:3] [rad], translation x[3:] [m]) relative to the nominal pose."""
-    from pydrake.common.eigen_geometry import AngleAxis
-
     angle = float(np.linalg.norm(x[:3]))
     R = RotationMatrix() if angle < 1e-12 else RotationMatrix(AngleAxis(angle, x[:3] / angle))
     return RigidTransform(R, x[3:])
@@ -289,7 +286,8 @@ def _best_within(placer: _Placer, goal, rng: np.random.Generator, samples: int, 
         X = RigidTransform(R, p)
         if not tol.contains(RigidTransform(), X):
             continue
-        rv = np.asarray(R.ToAngleAxis().axis()) * R.ToAngleAxis().angle()
+        aa = R.ToAngleAxis()
+        rv = np.asarray(aa.axis()) * aa.angle()
         x = np.concatenate([rv, p])
         found.append((score(x), x))
     found.sort(key=lambda t: -t[0])

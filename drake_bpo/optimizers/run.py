@@ -303,6 +303,7 @@ def solve_cli(args) -> int:
                                 failure_cost=args.failure_cost, params=params, trace_path=out / "trace.csv",
                                 progress=progress, goal_order=args.goal_order, quiet=args.no_progress,
                                 objective=objective, precheck=not args.no_precheck, robot=robot_of(args))
+    robot_args = robot_arguments(args)
     summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
@@ -310,7 +311,7 @@ def solve_cli(args) -> int:
                                "cpu_s": result.cpu_time, "success": result.success,
                                "objective": args.objective,
                                "robust_objective": objective.to_json() if objective else None,
-                               **({"robot": robot_arguments(args)} if robot_arguments(args) else {})}
+                               **({"robot": robot_args} if robot_args else {})}
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
     if result.stopped == "unreachable":
