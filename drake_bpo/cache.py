@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from drake_bpo.files import write_atomic
 
 ENV = "DRAKE_BPO_CACHE"
 
@@ -32,12 +33,7 @@ def read_json(sub: str, key: str) -> Any | None:
 
 def write_json(sub: str, key: str, value: Any) -> None:
     """Cache a JSON value atomically; a cache that cannot be written is silently skipped."""
-    folder = cache_root() / sub
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            json.dump(value, fh)
-        os.replace(tmp, folder / f"{key}.json")
+        write_atomic(cache_root() / sub / f"{key}.json", json.dumps(value))
     except OSError:
         pass

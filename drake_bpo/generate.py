@@ -67,6 +67,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from drake_bpo.jsonio import dumps
+from drake_bpo.robot import Robot
+
 KINDS: tuple[str, ...] = ("simple", "hard", "edge")
 #: Side length of every obstacle cube [m] and spacing of the obstacle grid [m] (BPO24).
 CUBE = 0.25
@@ -210,8 +213,6 @@ class ArmModel:
 @cache
 def default_reach() -> float:
     """``Robot().reach.tcp_from_center`` of the study's module order [m], computed once."""
-    from drake_bpo.robot import Robot
-
     return float(Robot().reach.tcp_from_center)
 
 
@@ -529,8 +530,6 @@ def hidden_base(task: dict | str | Path) -> np.ndarray:
 
 def task_json(task: dict) -> str:
     """The JSON text of a task dict: 2-space indent, arrays of numbers on one line (``jsonio.dumps``)."""
-    from drake_bpo.jsonio import dumps
-
     return dumps(task, indent=2)
 
 

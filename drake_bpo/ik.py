@@ -28,6 +28,7 @@ Units: m, rad, N·m. Frames: W world, B base, T TCP, G goal.
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -36,12 +37,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context
 
 from drake_bpo.robot import one_turn
-from drake_bpo.scene import Scene
+from drake_bpo.scene import Base, PlacedScene, Scene
 from drake_bpo.task import Goal
+
+# scipy.stats (~0.6 s to import) is imported inside fixed_starts, the one function that needs it
 
 TWO_PI = 2.0 * math.pi
 
@@ -336,15 +340,16 @@ class _Program:
         self.prog.SetSolverOption(self.solver.solver_id(), "Major iterations limit", options.major_iterations)
         self.q_all = q
 
-    def _pin_base(self, X_WB: RigidTransform | None) -> None:
-        """Bound the virtual base coordinates to X_WB (``None``: the scene's fixed base)."""
-        b = self.scene.base_coordinates(self.scene.base_pose(X_WB))
+    def _pin_base(self, placed: PlacedScene) -> None:
+        """Bound the virtual base coordinates to the placed scene's base."""
+        b = placed.base_coordinates
         self.base_binding.evaluator().set_bounds(b, b)
 
-    def solve(self, X_WB: RigidTransform | None, q0: np.ndarray) -> np.ndarray | None:
-        """Solve from the arm start q0 at base X_WB; the arm q on success, else None."""
-        self._pin_base(X_WB)
-        guess = self.scene.full_q(X_WB, q0)
+    def solve(self, X_WB: Base, q0: np.ndarray) -> np.ndarray | None:
+        """Solve from the arm start q0 at base X_WB (or a placed scene); the arm q on success, else None."""
+        placed = self.scene.at(X_WB)
+        self._pin_base(placed)
+        guess = placed.full_q(q0)
         try:
             result = self.solver.Solve(self.prog, guess, None)
         except RuntimeError:  # a Drake/SNOPT failure is a failed attempt, never an exception upward
@@ -353,25 +358,33 @@ class _Program:
             return None
         return result.GetSolution(self.arm_vars)
 
-    def accepts(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        """True when the arm configuration q [rad] at base X_WB satisfies every constraint of this
-        program (within 1e-6), i.e. it is an answer SNOPT could have returned (~0.04 ms)."""
-        self._pin_base(X_WB)
-        return bool(self.prog.CheckSatisfied(self.prog.GetAllConstraints(), self.scene.full_q(X_WB, q), 1e-6))
+    def accepts(self, X_WB: Base, q: np.ndarray) -> bool:
+        """True when the arm configuration q [rad] at base X_WB (or a placed scene) satisfies every
+        constraint of this program (within 1e-6), i.e. it is an answer SNOPT could have returned
+        (~0.04 ms)."""
+        placed = self.scene.at(X_WB)
+        self._pin_base(placed)
+        return bool(self.prog.CheckSatisfied(self.prog.GetAllConstraints(), placed.full_q(q), 1e-6))
 
 
 def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, X_WG: RigidTransform,
              damping: float, max_step: float = math.inf) -> tuple[np.ndarray, RigidTransform, np.ndarray]:
-    """One damped-least-squares IK step of the arm toward the TCP pose X_WG (world frame).
+    """:func:`dls_step_at` with the base at X_WB."""
+    return dls_step_at(scene.at(X_WB), context, q, X_WG, damping, max_step)
+
+
+def dls_step_at(placed: PlacedScene, context, q: np.ndarray, X_WG: RigidTransform, damping: float,
+                max_step: float = math.inf) -> tuple[np.ndarray, RigidTransform, np.ndarray]:
+    """One damped-least-squares IK step of the arm of a placed scene toward the TCP pose X_WG (world
+    frame), evaluated in ``context`` (a diagram context of the scene).
 
     Returns (q + Δq clipped to the joint limits, X_WT at q, the error e at q): e stacks the rotation
     vector [rad] and the position error [m] from the TCP to X_WG, both in W, and
     Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e with J the TCP's spatial-velocity Jacobian in W and λ = ``damping``,
     scaled down so that no joint moves more than ``max_step`` [rad]."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-
+    scene = placed.scene
     plant, frame, lim = scene.plant, scene.robot.tcp_frame, scene.limits
-    pc = scene.set_configuration(X_WB, q, context)
+    pc = placed.set_configuration(q, context)
     X_WT = frame.CalcPoseInWorld(pc)
     rot = (X_WG.rotation() @ X_WT.rotation().inverse()).ToAngleAxis()
     e = np.concatenate([rot.axis() * rot.angle(), X_WG.translation() - X_WT.translation()])
@@ -384,6 +397,12 @@ def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, 
     return np.clip(q + dq, lim.q_lower, lim.q_upper), X_WT, e
 
 
+class Verdict(enum.Enum):
+    """What :meth:`GoalIK.check` says of a posture; the value is the reason a result reports."""
+
+    OK = ""
+    CLEARANCE = "clearance"
+    TORQUE = "static torque over limit"
 
 
 class GoalIK:
@@ -431,31 +450,32 @@ class GoalIK:
                     break
         return out
 
-    def accepts(self, i: int, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        """True when q [rad] at base X_WB puts the TCP where goal i's posture search aims (inside
-        ``pose_tolerance`` of the goal's tolerance) within the joint limits."""
+    def accepts(self, i: int, X_WB: Base, q: np.ndarray) -> bool:
+        """True when q [rad] at base X_WB (or a placed scene) puts the TCP where goal i's posture search
+        aims (inside ``pose_tolerance`` of the goal's tolerance) within the joint limits."""
         return self._program(i, False).accepts(X_WB, q)
 
-    def torque_ok(self, X_WB: RigidTransform | None, q: np.ndarray) -> bool:
-        tau = self.scene.gravity_torque(X_WB, q)
+    def torque_ok(self, X_WB: Base, q: np.ndarray) -> bool:
+        tau = self.scene.at(X_WB).gravity_torque(q)
         return bool(np.all(np.abs(tau) <= self.scene.limits.tau_max))
 
-    def check(self, X_WB: RigidTransform | None, q: np.ndarray) -> tuple[str, float]:
-        """('', d) when q keeps the scene's margin and the static torque limits, else ('clearance', d)
-        or ('static torque over limit', d); d [m] is the smallest distance less the margin (the
-        checker's), so the margin holds exactly when d >= 0."""
-        d = self.scene.min_distance(X_WB, q, influence=0.05, exact_below=0.0)
+    def check(self, X_WB: Base, q: np.ndarray) -> tuple[Verdict, float]:
+        """(verdict, d): :attr:`Verdict.OK` when q keeps the scene's margin and the static torque
+        limits, else :attr:`Verdict.CLEARANCE` or :attr:`Verdict.TORQUE`; d [m] is the smallest distance
+        less the margin (the checker's), so the margin holds exactly when d >= 0."""
+        placed = self.scene.at(X_WB)
+        d = placed.min_distance(q, influence=0.05, exact_below=0.0)
         if d < 0:
-            return "clearance", d
-        if self.check_torque and not self.torque_ok(X_WB, q):
-            return "static torque over limit", d
-        return "", d
+            return Verdict.CLEARANCE, d
+        if self.check_torque and not self.torque_ok(placed, q):
+            return Verdict.TORQUE, d
+        return Verdict.OK, d
 
-    def postures(self, i: int, X_WB: RigidTransform | None, deadline: float | None = None) -> tuple[list[np.ndarray], int]:
-        """Every posture of goal i at base X_WB that the search finds (see the module doc, steps 1–3):
-        (postures wrapped near 0 [rad] in the order found, SNOPT solves made). Stops early at the
-        absolute ``deadline`` (time.process_time())."""
-        prog = self._program(i, False)
+    def postures(self, i: int, X_WB: Base, deadline: float | None = None) -> tuple[list[np.ndarray], int]:
+        """Every posture of goal i at base X_WB (or a placed scene) that the search finds (see the module
+        doc, steps 1–3): (postures wrapped near 0 [rad] in the order found, SNOPT solves made). Stops
+        early at the absolute ``deadline`` (time.process_time())."""
+        prog, placed = self._program(i, False), self.scene.at(X_WB)
         found: list[np.ndarray] = []
         solves = 0
 
@@ -468,7 +488,7 @@ class GoalIK:
         def solve(q0: np.ndarray) -> None:
             nonlocal solves
             solves += 1
-            q = prog.solve(X_WB, q0)
+            q = prog.solve(placed, q0)
             if q is not None:
                 c = self.canonical(q)
                 if not known(c):
@@ -497,44 +517,46 @@ class GoalIK:
             k += 1
         return found, solves
 
-    def solve_goal(self, i: int, X_WB: RigidTransform | None, deadline: float | None = None) -> GoalIKResult:
-        """The collision-free postures of goal i at base X_WB (see the module doc): every posture the
-        search finds that keeps the margin and the static torque limits; when none does, up to
-        ``clearance_solves`` solutions of the clearance program started from the colliding postures,
-        closest to clear first. ``deadline``: absolute time.process_time() [s] after which it gives up."""
+    def solve_goal(self, i: int, X_WB: Base, deadline: float | None = None) -> GoalIKResult:
+        """The collision-free postures of goal i at base X_WB or a placed scene (see the module doc):
+        every posture the search finds that keeps the margin and the static torque limits; when none
+        does, up to ``clearance_solves`` solutions of the clearance program started from the colliding
+        postures, closest to clear first. ``deadline``: absolute time.process_time() [s] after which it
+        gives up."""
         opt = self.options
         res = GoalIKResult()
         t0 = time.process_time()
-        found, res.attempts = self.postures(i, X_WB, deadline)
+        placed = self.scene.at(X_WB)
+        found, res.attempts = self.postures(i, placed, deadline)
         res.pose_found, res.postures = bool(found), len(found)
         res.pose_seconds = time.process_time() - t0
         t0 = time.process_time()
         colliding: list[tuple[float, int, np.ndarray]] = []
         for k, q in enumerate(found):
-            why, d = self.check(X_WB, q)
-            if not why:
+            why, d = self.check(placed, q)
+            if why is Verdict.OK:
                 res.solutions.append(q)
-            elif why == "clearance":
+            elif why is Verdict.CLEARANCE:
                 colliding.append((d, k, q))
             else:
-                res.reason = why
+                res.reason = why.value
         if not res.solutions and colliding:
             colliding.sort(key=lambda c: (-c[0], c[1]))
             for _, _, q0 in colliding[: opt.clearance_solves]:
                 if deadline is not None and time.process_time() > deadline:
                     break
-                q = self._program(i, True).solve(X_WB, q0)
+                q = self._program(i, True).solve(placed, q0)
                 res.clearance_solves += 1
                 if q is None:
                     continue
                 q = self.canonical(q)
                 if any(angular_distance(q, s) < opt.distinct for s in res.solutions):
                     continue
-                why, _ = self.check(X_WB, q)
-                if not why:
+                why, _ = self.check(placed, q)
+                if why is Verdict.OK:
                     res.solutions.append(q)
                 else:
-                    res.reason = why
+                    res.reason = why.value
         res.clearance_seconds = time.process_time() - t0
         if res.solutions:
             res.reason = ""

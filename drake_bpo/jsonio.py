@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
@@ -25,6 +23,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_bpo.errors import InputError
+from drake_bpo.files import write_atomic
 
 #: Largest accepted max |RᵀR − I| of a pose's rotation part. Real task files are orthonormal to ~1e-8.
 ORTHONORMAL_TOL = 1e-5
@@ -341,22 +340,8 @@ def dumps(value: Any, indent: int = 2) -> str:
 
 
 def write_json_atomic(path: str | Path, value: Any) -> None:
-    """Write JSON text (see :func:`dumps`) to ``path`` via a temporary file and an atomic rename.
+    """Write JSON text (see :func:`dumps`) to ``path`` atomically (``drake_bpo.files.write_atomic``).
 
     The text is produced before the file is touched, so a value that cannot be encoded leaves no file.
     """
-    text = dumps(value)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    write_atomic(path, dumps(value))

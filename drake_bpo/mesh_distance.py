@@ -32,7 +32,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 from pydrake.math import RigidTransform
+
+from drake_bpo.meshes import load_mesh
+
+# python-fcl and scipy.spatial are imported inside the functions that measure triangles: the module's plain
+# records (PairDistance) and numpy helpers need neither
 
 #: how far [m] the real surface may lie outside the convex pieces (measured on the CoBRA machines:
 #: below 0.1 mm, studies/bench_meshes.py); pairs this much beyond the influence distance are measured
@@ -104,8 +110,6 @@ class _Mesh:
     def __init__(self, shape, label: str):
         import fcl
 
-        from drake_bpo.meshes import load_mesh
-
         vertices, faces = load_mesh(shape.mesh_file, tuple(shape.scale))
         self.label = label
         self.X_SW = shape.X_WS.inverse()
@@ -123,7 +127,6 @@ def _fcl_geometry(shape):
     """The fcl geometry of a Drake shape (in its own frame G: same axes and sizes as Drake's) and a
     point inside it [m, in G]."""
     import fcl
-    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 
     if isinstance(shape, Box):
         return fcl.Box(shape.width(), shape.depth(), shape.height()), np.zeros(3)

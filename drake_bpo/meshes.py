@@ -37,6 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from drake_bpo.cache import cache_root
 from drake_bpo.errors import InputError
 
 #: Part of every cache key; bump it when the decomposition or the files it writes change.
@@ -117,8 +118,6 @@ class Decomposition:
 
 def default_cache_dir() -> Path:
     """The directory of the mesh cache entries: ``$DRAKE_BPO_CACHE/meshes`` or ``~/.cache/drake_bpo/meshes``."""
-    from drake_bpo.cache import cache_root
-
     return cache_root() / "meshes"
 
 
@@ -436,7 +435,7 @@ def prepare(task, *, say=None, cache_dir: str | Path | None = None) -> list[Deco
     the cache). ``say(line)`` hears one line before each decomposition that has to run (tens of
     seconds for a scanned machine) and one after it. Returns one :class:`Decomposition` per mesh shape.
 
-    The solver's CPU-time budgets start after this (``drake_bpo.optimizers.run.solve_task``), so a
+    The solver's CPU-time budgets start after this (``drake_bpo.task_run.solve_task``), so a
     first run on a new mesh task gets the same budget for its search as a cached one."""
     out = []
     for shape in mesh_shapes(task):

@@ -2,7 +2,11 @@
 
 Given the collision-free postures of each goal (``drake_bpo.ik``), choose one configuration per goal —
 and, where the task leaves it free, the order of the goals — so that the closed tour (the last goal →
-the first → … → the last) is collision-free and as fast as possible:
+the first → … → the last) is collision-free and as fast as possible. Step 1 builds the tour graph and
+its :class:`EdgeBook` (one base pose's :class:`PlanState`); steps 3–6 are the :class:`Strategy` s of
+:attr:`MotionPlanner.strategies` (:func:`default_strategies`: :class:`StraightSearch`,
+:class:`ViaSearch`, :class:`ShiftedNodes`, :class:`KtoSearch`, :class:`Rescue`), tried in that order
+until one returns a tour; the name of the one that did is ``MotionResult.strategy``:
 
 1. **Nodes.** Each posture and its 2π-shifted twins nearest to every posture of the other goals (and to
    0) are the nodes of its goal (:meth:`MotionPlanner.nodes`); a twin is the same pose, reached by
@@ -15,27 +19,28 @@ the first → … → the last) is collision-free and as fast as possible:
    searched lazily: orders are ranked by a goal-level bound (each edge at its cheapest node pair) and
    only the most promising are solved exactly (:class:`TourGraph`). Beyond that, one order is chosen by
    Held–Karp on the goal-level bound (up to 12 goals; the task's order beyond), a heuristic.
-3. **Lazy collision checks.** The best tour's edges are checked (each edge once, cached in the
-   :class:`EdgeBook`); a colliding edge's cost becomes infinite and the search runs again, so the first
-   tour whose straight edges are all free is the fastest all-straight tour.
-4. **Via repairs.** Otherwise colliding edges are repaired as the search meets them, cheapest first: one
-   via (the tool's retract poses — the TCP moved back along its tool axis, up, or sideways — then
-   samples around the segment), then two vias; a repaired edge costs its via path's time, a failed one
-   infinity, at most ``max_repairs`` repairs per base pose. The via paths of the chosen tour are
-   smoothed by Drake's KinematicTrajectoryOptimization (KTO) when KTO finds a faster path that passes a
-   dense re-check (MEASURED.md: KTO from a via comes within ~1% of the straight-line bound).
+3. **Lazy collision checks** (:class:`StraightSearch`). The best tour's edges are checked (each edge
+   once, cached in the :class:`EdgeBook`); a colliding edge's cost becomes infinite and the search runs
+   again, so the first tour whose straight edges are all free is the fastest all-straight tour.
+4. **Via repairs** (:class:`ViaSearch`). Otherwise colliding edges are repaired as the search meets them,
+   cheapest first: one via (the tool's retract poses — the TCP moved back along its tool axis, up, or
+   sideways — then samples around the segment), then two vias; a repaired edge costs its via path's time,
+   a failed one infinity, at most ``max_repairs`` repairs per base pose. The via paths of the chosen tour
+   are smoothed by Drake's KinematicTrajectoryOptimization (KTO) when KTO finds a faster path that passes
+   a dense re-check (MEASURED.md: KTO from a via comes within ~1% of the straight-line bound).
 5. **Last resorts.** The 2π-shifted versions in J1–J3 of the nodes of the best tour by the bound (the
-   other way round at the base, shoulder or elbow often clears the robot's own links), straight only;
-   then KTO from the straight line for up to ``max_kto`` edges.
-6. **Rescue.** When all of that failed: up to ``rescue_repairs`` more via searches, on colliding edges
-   none was tried on, one tour at a time (:meth:`MotionPlanner.complete`): the best tour under the
-   current costs has each of its colliding edges repaired in turn and is taken as soon as all are
-   usable, the next best only after a repair failed. Step 4 instead searches again after every repair,
-   and since a via path costs more than the straight bound, the next best tour is often another
-   posture combination: in the 50 motion failures of ``studies/bench_solver.py`` under the 12 mm
-   planning margin, 250 of their 600 via searches found a via and yet no tour was completed (95% of
-   the straight edges checked collide; ``studies/motion_failures.py``). The rescue runs only after
-   every step above has failed, so a base pose they solve keeps its tour exactly.
+   other way round at the base, shoulder or elbow often clears the robot's own links), straight only
+   (:class:`ShiftedNodes`); then KTO from the straight line for up to ``max_kto`` edges
+   (:class:`KtoSearch`).
+6. **Rescue** (:class:`Rescue`). When all of that failed: up to ``rescue_repairs`` more via searches, on
+   colliding edges none was tried on, one tour at a time (:meth:`PlanState.complete`): the best tour
+   under the current costs has each of its colliding edges repaired in turn and is taken as soon as all
+   are usable, the next best only after a repair failed. Step 4 instead searches again after every
+   repair, and since a via path costs more than the straight bound, the next best tour is often another
+   posture combination: in the 50 motion failures of ``studies/bench_solver.py`` under the 12 mm planning
+   margin, 250 of their 600 via searches found a via and yet no tour was completed (95% of the straight
+   edges checked collide; ``studies/motion_failures.py``). The rescue runs only after every step above
+   has failed, so a base pose they solve keeps its tour exactly.
 
 Every choice is deterministic (ties go to the lower index; via samples come from a generator seeded by
 the caller, see ``drake_bpo.solver``), so a base pose always gets the same tour.
@@ -47,10 +52,19 @@ search. ``studies/bench_cost.py`` prints the stage's time for 3, 5 and 10 goals.
 failing search: ~0.1 s per via search that finds nothing (200 samples and the two-via search), so the
 counts (``max_repairs`` + ``rescue_repairs`` via searches, ``max_kto`` KTO solves) bound it.
 
-A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
-timed rest-to-rest by ``drake_bpo.timing``.
+The edge book holds every edge's :class:`Edge` state and repair, the collision checks made and the
+repairs of each kind (:class:`Repair`) left; a repairing strategy sets its budget from its own option
+(``ViaSearch.repairs`` = ``max_repairs``, ``KtoSearch.repairs`` = ``max_kto``, ``Rescue.repairs`` =
+``rescue_repairs``). Adding or reordering a step is a change to :func:`default_strategies` (or a
+planner built with its own ``strategies``).
 
-Units: rad, s, m. Configurations are arm joint vectors q (J1..Jn).
+A segment is a list of :class:`Piece` s: straight joint lines or smooth paths (KTO's B-splines), each
+timed rest-to-rest by ``drake_bpo.timing`` (:func:`drake_bpo.timing.time_plan`); its method is a
+:class:`Method`.
+
+Units: rad, s, m. Configurations are arm joint vectors q (J1..Jn): the planner works on the scene
+placed at the base pose (``drake_bpo.scene.PlacedScene``, ``scene.at(X_WB)``), which the caller binds
+once per evaluation; its edge book, repairs and KTO all query that.
 """
 
 from __future__ import annotations
@@ -64,11 +78,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform
+from pydrake.planning import KinematicTrajectoryOptimization
+from pydrake.solvers import SnoptSolver
 from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
-from drake_bpo.ik import dls_step, shift_near
-from drake_bpo.robot import one_turn
-from drake_bpo.scene import Scene
+from drake_bpo.ik import dls_step_at
+from drake_bpo.robot import sample_configuration
+from drake_bpo.scene import PlacedScene, Scene
 from drake_bpo.timing import straight_line_time, straight_line_times
 
 TWO_PI = 2.0 * math.pi
@@ -76,7 +92,10 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class MotionOptions:
-    """Settings of the motion stage.
+    """Settings of the motion stage. Each strategy takes its own from here (:func:`default_strategies`):
+    ``max_repairs`` → :class:`ViaSearch`, ``shifted`` → :class:`ShiftedNodes`, ``max_kto`` →
+    :class:`KtoSearch`, ``rescue_repairs`` → :class:`Rescue`; the via search's settings are grouped
+    as :attr:`vias`, KTO's as :attr:`kto`.
 
     Attributes:
         max_repairs: colliding edges that get a via search, per base pose.
@@ -127,6 +146,60 @@ class MotionOptions:
     smooth: bool = True
     time_limit: float | None = None
 
+    @property
+    def vias(self) -> "ViaOptions":
+        """The settings of the via search (one group of the fields above)."""
+        return ViaOptions(self.retract_distances, self.via_samples, self.via_spread, self.via_uniform_share,
+                          self.two_via_keep)
+
+    @property
+    def kto(self) -> "KtoOptions":
+        """The settings of every KTO solve: repairs and smoothing (one group of the fields above)."""
+        return KtoOptions(self.kto_control_points, self.kto_clearance_samples, self.kto_margin_share,
+                          self.dense_samples)
+
+
+@dataclass(frozen=True)
+class ViaOptions:
+    """The via search's settings (:attr:`MotionOptions.vias`; see :class:`MotionOptions` for each):
+    ``retract_distances`` [m], ``samples`` (``via_samples``), ``spread`` [rad] (``via_spread``),
+    ``uniform_share`` (``via_uniform_share``), ``two_via_keep``."""
+
+    retract_distances: tuple[float, ...]
+    samples: int
+    spread: float
+    uniform_share: float
+    two_via_keep: int
+
+
+@dataclass(frozen=True)
+class KtoOptions:
+    """KTO's settings (:attr:`MotionOptions.kto`; see :class:`MotionOptions` for each):
+    ``control_points``, ``clearance_samples``, ``margin_share`` [m] (the ``kto_`` fields) and
+    ``dense_samples``."""
+
+    control_points: int
+    clearance_samples: int
+    margin_share: float
+    dense_samples: int
+
+
+class Method(enum.StrEnum):
+    """How a segment moves (:attr:`Piece.method`, the keys of :attr:`MotionResult.repairs`)."""
+    STRAIGHT = "straight"          # a straight joint line
+    VIA = "via"                    # stopping at one via configuration
+    TWO_VIAS = "two vias"          # stopping at two via configurations
+    VIA_KTO = "via+kto"            # a one-via path smoothed by KTO
+    TWO_VIAS_KTO = "two vias+kto"  # a two-via path smoothed by KTO
+    KTO = "kto"                    # KTO from the straight line
+
+    @staticmethod
+    def of_vias(count: int, smoothed: bool = False) -> "Method":
+        """The method of a path through ``count`` (1 or 2) vias, smoothed by KTO or not."""
+        if count == 1:
+            return Method.VIA_KTO if smoothed else Method.VIA
+        return Method.TWO_VIAS_KTO if smoothed else Method.TWO_VIAS
+
 
 @dataclass
 class Piece:
@@ -136,17 +209,18 @@ class Piece:
     q_start: np.ndarray
     q_end: np.ndarray
     path: object | None = None
-    method: str = "straight"
+    method: Method = Method.STRAIGHT
 
 
-@dataclass
+@dataclass(kw_only=True)
 class MotionResult:
     """The tour: ``order`` lists the goal indices (task order) in the order visited; ``configurations[k]``
     is the configuration at goal ``order[k]`` and ``segments[k]`` the pieces that move from the goal
     visited before it (the last one for k = 0) to it.
 
-    ``repairs`` counts segments per method ('straight', 'via', 'two vias', 'via+kto', 'two vias+kto',
-    'kto'); ``nodes`` is the number of tour nodes per goal (task order)."""
+    ``repairs`` counts segments per method (the values of :class:`Method`: 'straight', 'via', 'two
+    vias', 'via+kto', 'two vias+kto', 'kto'); ``nodes`` is the number of tour nodes per goal (task
+    order); ``strategy`` names the strategy that found the tour ('' when none did)."""
 
     success: bool
     order: list[int] = field(default_factory=list)
@@ -157,6 +231,7 @@ class MotionResult:
     repairs: dict[str, int] = field(default_factory=dict)
     edge_checks: int = 0
     nodes: list[int] = field(default_factory=list)
+    strategy: str = ""
 
 
 def cyclic_orders(n: int) -> list[tuple[int, ...]]:
@@ -389,37 +464,66 @@ class TourGraph:
         return None
 
 
-class EdgeBook:
-    """What is known of each edge of one base pose's tour graph: its state, its repair, and the number of
-    collision checks made. Edges are undirected; a straight edge is always checked from its lower goal."""
+class Repair(enum.Enum):
+    """What a search does with a colliding edge it meets."""
+    NONE = 0  # nothing: the edge cannot be used (the straight-only searches)
+    VIA = 1   # a via search (:meth:`MotionPlanner.via_path`)
+    KTO = 2   # KTO from the straight line (:meth:`MotionPlanner.optimize`)
 
-    def __init__(self, scene: Scene, X_WB: RigidTransform | None, graph: TourGraph):
-        self.scene, self.X_WB, self.graph = scene, X_WB, graph
+
+class EdgeBook:
+    """What is known of each edge of one base pose's tour graph: its state, its repair, the number of
+    collision checks made, and how many repairs of each kind are left (``budget``, set by the
+    strategy that repairs). Edges are undirected; a straight edge is always checked from its lower
+    goal."""
+
+    def __init__(self, placed: PlacedScene, graph: TourGraph):
+        self.placed, self.graph = placed, graph
         self.records: dict[tuple[int, int, int, int], EdgeRecord] = {}
         self.checks = 0
+        self.budget: dict[Repair, int] = {Repair.VIA: 0, Repair.KTO: 0}
 
     def record(self, a: int, i: int, b: int, j: int) -> EdgeRecord:
         return self.records.setdefault(_key(a, i, b, j), EdgeRecord())
+
+    def ends(self, a: int, i: int, b: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """The edge's end configurations [rad], from its lower goal (the direction of its record)."""
+        ka, ki, kb, kj = _key(a, i, b, j)
+        return self.graph.nodes[ka][ki], self.graph.nodes[kb][kj]
 
     def check(self, a: int, i: int, b: int, j: int, coarse: bool = False) -> EdgeRecord:
         """The edge's record, its straight line checked first if it was not: with ``coarse`` only the
         scene's coarse pass (a collision found there is certain; a pass leaves it SCREENED)."""
         rec = self.record(a, i, b, j)
         if rec.state in (Edge.UNKNOWN, Edge.SCREENED) and not (coarse and rec.state is Edge.SCREENED):
-            ka, ki, kb, kj = _key(a, i, b, j)
             self.checks += 1
-            qa, qb = self.graph.nodes[ka][ki], self.graph.nodes[kb][kj]
+            qa, qb = self.ends(a, i, b, j)
             if coarse:
-                free = self.scene.edge_free(self.X_WB, qa, qb, coarse=True)
+                free = self.placed.edge_free(qa, qb, coarse=True)
                 rec.state = Edge.SCREENED if free else Edge.COLLIDING
             else:
-                free = self.scene.edge_free(self.X_WB, qa, qb)
+                free = self.placed.edge_free(qa, qb)
                 rec.state = Edge.FREE if free else Edge.COLLIDING
         return rec
+
+    def take(self, repair: Repair) -> bool:
+        """Use one repair of this kind: False when none is left."""
+        if self.budget[repair] <= 0:
+            return False
+        self.budget[repair] -= 1
+        return True
+
+    def reopen(self, states: tuple[Edge, ...]) -> None:
+        """Let edges in these states cost their straight-line time again (a repair may use them)."""
+        for (a, i, b, j), rec in self.records.items():
+            if rec.state in states:
+                self.graph.set_cost(a, i, b, j, float(self.graph.straight(a, b)[i, j]))
 
 
 #: the states of an edge a tour may use
 USABLE = (Edge.FREE, Edge.VIA, Edge.KTO)
+#: the states of an edge each kind of repair is tried on
+REPAIRABLE = {Repair.NONE: (), Repair.VIA: (Edge.COLLIDING,), Repair.KTO: (Edge.COLLIDING, Edge.NO_VIA)}
 
 
 def _check_edges(book: EdgeBook, edges: list[tuple[int, int, int, int]], *, stop_at_collision: bool) -> None:
@@ -441,12 +545,212 @@ def _reverse_piece(p: Piece) -> Piece:
     return Piece(p.q_end, p.q_start, BsplineTrajectory(p.path.basis(), ctrl), p.method)
 
 
+@dataclass
+class PlanState:
+    """The planning of one base pose, which the strategies share: the tour graph, its edge book, the
+    via samples' random numbers, the CPU stop time [s] (``time.process_time()``) and the first tour
+    by the straight-line bound."""
+
+    planner: "MotionPlanner"
+    graph: TourGraph
+    book: EdgeBook
+    rng: np.random.Generator
+    stop: float
+    first: Tour | None
+
+    def in_time(self) -> bool:
+        """True while the stop time has not come."""
+        return time.process_time() < self.stop
+
+    def repair(self, repair: Repair, a: int, i: int, b: int, j: int, rec: EdgeRecord) -> float:
+        """Try to repair a colliding edge: sets its record and returns its new cost [s] (inf when it
+        cannot be used: not repairable this way, no repair of the kind left, or the repair failed)."""
+        if rec.state not in REPAIRABLE[repair] or not self.book.take(repair):
+            return math.inf
+        planner = self.planner
+        qa, qb = self.book.ends(a, i, b, j)
+        if repair is Repair.VIA:
+            way = planner.via_path(self.book.placed, qa, qb, self.rng, self.stop)
+            if way is None:
+                rec.state = Edge.NO_VIA
+                return math.inf
+            rec.state, rec.repair = Edge.VIA, way
+            return planner._path_time(way)
+        path = planner.optimize(self.book.placed, [qa, qb])
+        if path is None:
+            rec.state = Edge.FAILED
+            return math.inf
+        rec.state, rec.repair = Edge.KTO, Piece(qa, qb, path, Method.KTO)
+        return planner._time(qa, qb)
+
+    def search(self, repair: Repair) -> Tour | None:
+        """The cheapest tour whose every edge is free or repaired: take the best tour under the current
+        costs, check its unchecked edges (the full check only for a tour that passes the coarse pass),
+        hand each colliding one to :meth:`repair` (which sets the record and the edge's new cost, inf
+        when it cannot be used), and repeat until the best tour's edges are all usable. After a repair
+        attempt (costly) the search starts again before the next; with ``Repair.NONE`` every colliding
+        edge of the tour is blocked at once. None at the stop time or when no tour is left."""
+        return self._tour(repair, finish=False)
+
+    def complete(self, repair: Repair) -> Tour | None:
+        """A tour whose every edge is free or repaired, one tour at a time: take the best tour under the
+        current costs, check every edge of it, repair its colliding edges in turn and return it as soon
+        as all are usable (at its new cost); after a failed repair, search again. Unlike
+        :meth:`search`, which re-ranks after each repair (a repaired edge costs more, so the next best
+        tour is often another one), this finishes the tour it has begun: fewer repairs per tour found,
+        but not the best tour. None at the stop time or when no tour is left."""
+        return self._tour(repair, finish=True)
+
+    def _tour(self, repair: Repair, *, finish: bool) -> Tour | None:
+        """:meth:`complete` when ``finish``, else :meth:`search`."""
+        graph, book = self.graph, self.book
+        skip = USABLE if finish else (*USABLE, Edge.SCREENED)
+        while time.process_time() <= self.stop:
+            tour = graph.best_tour()
+            if tour is None:
+                return None
+            edges = tour.edges()
+            _check_edges(book, edges, stop_at_collision=not finish)
+            changed = False
+            for a, i, b, j in edges:
+                if time.process_time() > self.stop:
+                    return None
+                rec = book.record(a, i, b, j)
+                if rec.state in skip:
+                    continue
+                cost = self.repair(repair, a, i, b, j, rec)
+                graph.set_cost(a, i, b, j, cost)
+                changed = True
+                if (not math.isfinite(cost)) if finish else (repair is not Repair.NONE):
+                    break
+            else:
+                if finish:
+                    cost = sum(float(graph.cost(a, b)[i, j]) for a, i, b, j in edges)
+                    return Tour(cost, tour.order, tour.nodes)
+                if not changed:
+                    return tour
+        return None
+
+
+# ---- the strategies ---------------------------------------------------------------------------------
+class Strategy:
+    """One step of the motion stage: :meth:`run` takes the planning state (and may change it: edge
+    costs, nodes, repair budgets) and returns a tour whose every edge is usable, or None."""
+
+    name = "strategy"
+
+    def run(self, state: PlanState) -> Tour | None:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class StraightSearch(Strategy):
+    """The fastest all-straight tour (colliding edges blocked)."""
+
+    name = "straight"
+
+    def run(self, state: PlanState) -> Tour | None:
+        return state.search(Repair.NONE)
+
+
+@dataclass(frozen=True)
+class ViaSearch(Strategy):
+    """The search with via repairs of colliding edges, cheapest first, searching again after each.
+
+    Attributes:
+        repairs: colliding edges that get a via search (``MotionOptions.max_repairs``).
+    """
+
+    repairs: int = 12
+    name = "vias"
+
+    def run(self, state: PlanState) -> Tour | None:
+        state.book.budget[Repair.VIA] = self.repairs
+        state.book.reopen((Edge.COLLIDING,))
+        return state.search(Repair.VIA)
+
+
+@dataclass(frozen=True)
+class ShiftedNodes(Strategy):
+    """The 2π-shifted versions in J1–J3 of the first tour's nodes (:meth:`MotionPlanner.shifted`) as
+    more nodes, straight only.
+
+    Attributes:
+        enabled: ``MotionOptions.shifted``.
+    """
+
+    enabled: bool = True
+    name = "shifted"
+
+    def run(self, state: PlanState) -> Tour | None:
+        if not (self.enabled and state.in_time()):
+            return None
+        graph, first = state.graph, state.first
+        for g, k in zip(first.order, first.nodes):
+            graph.add_nodes(g, state.planner.shifted(graph.nodes[g][k]))
+        return state.search(Repair.NONE)
+
+
+@dataclass(frozen=True)
+class KtoSearch(Strategy):
+    """The search with KTO from the straight line on colliding edges (those whose via search failed
+    too).
+
+    Attributes:
+        repairs: colliding edges that get KTO (``MotionOptions.max_kto``).
+    """
+
+    repairs: int = 3
+    name = "kto"
+
+    def run(self, state: PlanState) -> Tour | None:
+        state.book.budget[Repair.KTO] = self.repairs
+        state.book.reopen((Edge.COLLIDING, Edge.NO_VIA))
+        return state.search(Repair.KTO)
+
+
+@dataclass(frozen=True)
+class Rescue(Strategy):
+    """More via searches, on colliding edges none was tried on, one tour at a time
+    (:meth:`PlanState.complete`; the steps before it run exactly as without it, so every tour they
+    find is unchanged).
+
+    Attributes:
+        repairs: via searches (``MotionOptions.rescue_repairs``); 0 turns it off.
+    """
+
+    repairs: int = 24
+    name = "rescue"
+
+    def run(self, state: PlanState) -> Tour | None:
+        if not (self.repairs > 0 and state.in_time()):
+            return None
+        state.book.budget[Repair.VIA] = self.repairs
+        state.book.reopen((Edge.COLLIDING,))
+        return state.complete(Repair.VIA)
+
+
+def default_strategies(options: MotionOptions) -> tuple[Strategy, ...]:
+    """The motion stage's strategies, in the order they are tried (see the module doc), each with its
+    settings from ``options``."""
+    return (StraightSearch(),
+            ViaSearch(options.max_repairs),
+            ShiftedNodes(options.shifted),
+            KtoSearch(options.max_kto),
+            Rescue(options.rescue_repairs))
+
+
 class MotionPlanner:
     """Plans the collision-free tour for one base pose (see the module doc)."""
 
-    def __init__(self, scene: Scene, options: MotionOptions | None = None):
+    def __init__(self, scene: Scene, options: MotionOptions | None = None,
+                 strategies: tuple[Strategy, ...] | None = None):
         self.scene = scene
         self.options = options or MotionOptions()
+        self.vias, self.kto = self.options.vias, self.options.kto
+        #: the strategies :meth:`plan` tries in turn (default: :func:`default_strategies`)
+        self.strategies: tuple[Strategy, ...] = (default_strategies(self.options) if strategies is None
+                                                 else tuple(strategies))
         lim = scene.limits
         self.v_max, self.a_max = lim.v_max, lim.a_max
         self.lower, self.upper = lim.q_lower, lim.q_upper
@@ -501,78 +805,31 @@ class MotionPlanner:
         return out
 
     # ---- the search ---------------------------------------------------------------------------------
-    @staticmethod
-    def blocked(a: int, i: int, b: int, j: int, rec: EdgeRecord) -> float:
-        """The repair of the straight-only searches: a colliding edge cannot be used."""
-        return math.inf
-
-    def search(self, graph: TourGraph, book: EdgeBook, repair, stop: float) -> Tour | None:
-        """The cheapest tour whose every edge is free or repaired: take the best tour under the current
-        costs, check its unchecked edges, hand each colliding one to ``repair(a, i, b, j, record)``
-        (which sets the record and returns the edge's new cost, inf when it cannot be used), and repeat
-        until the best tour's edges are all usable. None at ``stop`` or when no tour is left."""
-        while time.process_time() <= stop:
-            tour = graph.best_tour()
-            if tour is None:
-                return None
-            edges = tour.edges()
-            # the full check only for a tour that passes the coarse pass
-            _check_edges(book, edges, stop_at_collision=True)
-            changed = False
-            for a, i, b, j in edges:
-                if time.process_time() > stop:
-                    return None
-                rec = book.record(a, i, b, j)
-                if rec.state in USABLE or rec.state is Edge.SCREENED:
-                    continue
-                cost = repair(a, i, b, j, rec)
-                graph.set_cost(a, i, b, j, cost)
-                changed = True
-                if repair is not self.blocked:
-                    break  # a repair attempt (costly) changed the tour: search again before the next
-            if not changed:
-                return tour
-        return None
-
-    def complete(self, graph: TourGraph, book: EdgeBook, repair, stop: float) -> Tour | None:
-        """A tour whose every edge is free or repaired, one tour at a time: take the best tour under the
-        current costs, check every edge of it, repair its colliding edges in turn and return it as soon
-        as all are usable (at its new cost); after a failed repair, search again. Unlike
-        :meth:`search`, which re-ranks after each repair (a repaired edge costs more, so the next best
-        tour is often another one), this finishes the tour it has begun: fewer repairs per tour found,
-        but not the best tour. None at ``stop`` or when no tour is left."""
-        while time.process_time() <= stop:
-            tour = graph.best_tour()
-            if tour is None:
-                return None
-            edges = tour.edges()
-            _check_edges(book, edges, stop_at_collision=False)
-            for a, i, b, j in edges:
-                if time.process_time() > stop:
-                    return None
-                rec = book.record(a, i, b, j)
-                if rec.state in USABLE:
-                    continue
-                cost = repair(a, i, b, j, rec)
-                graph.set_cost(a, i, b, j, cost)
-                if not math.isfinite(cost):
-                    break
-            else:
-                cost = sum(float(graph.cost(a, b)[i, j]) for a, i, b, j in edges)
-                return Tour(cost, tour.order, tour.nodes)
-        return None
-
-    def plan(self, X_WB: RigidTransform | None, solutions: list[list[np.ndarray]], rng: np.random.Generator,
+    def plan(self, placed: PlacedScene, solutions: list[list[np.ndarray]], rng: np.random.Generator,
              deadline: float | None = None, free_order: bool = False) -> MotionResult:
         """Choose the goal order (when ``free_order``), one configuration per goal and collision-free
-        segments for the closed tour.
+        segments for the closed tour: the first of :attr:`strategies` that finds a tour gives it.
 
         Args:
+            placed: the scene at the base pose (:meth:`Scene.at`).
             solutions: per goal (task order), collision-free IK postures [rad].
             rng: random numbers for via samples (the caller seeds it; see the module doc).
             deadline: absolute ``time.process_time()`` [s] after which planning gives up.
             free_order: choose the order of the goals too; otherwise they are visited in task order.
         """
+        state = self.start(placed, solutions, rng, deadline, free_order)
+        if state.first is None:
+            return self.result(state, None, reason="no tour")
+        for strategy in self.strategies:
+            if (found := strategy.run(state)) is not None:
+                return self.result(state, found, strategy=strategy.name)
+        if time.process_time() > state.stop:
+            return self.result(state, None, reason="motion time limit")
+        return self.result(state, None, reason="no collision-free motion found")
+
+    def start(self, placed: PlacedScene, solutions: list[list[np.ndarray]], rng: np.random.Generator,
+              deadline: float | None = None, free_order: bool = False) -> PlanState:
+        """The planning state of one base pose before any strategy ran (arguments as :meth:`plan`)."""
         opt = self.options
         stop = time.process_time() + opt.time_limit if opt.time_limit is not None else math.inf
         if deadline is not None:
@@ -582,79 +839,25 @@ class MotionPlanner:
                           None if free_order else [tuple(range(n))])
         if free_order and n > opt.exact_order_goals:
             graph.orders()  # fixed now, on the straight-line bound
-        book = EdgeBook(self.scene, X_WB, graph)
-        budget = {"vias": opt.max_repairs, "kto": opt.max_kto}
+        book = EdgeBook(placed, graph)
+        return PlanState(self, graph, book, rng, stop, graph.best_tour())
 
-        def result(tour: Tour | None, reason: str = "") -> MotionResult:
-            nodes = [len(c) for c in graph.nodes]
-            if tour is None:
-                return MotionResult(False, reason=reason, edge_checks=book.checks, nodes=nodes)
-            segments, repairs = [], {}
-            for a, i, b, j in tour.edges():
-                pieces = self.segment(book, a, i, b, j, stop)
-                segments.append(pieces)
-                repairs[pieces[0].method] = repairs.get(pieces[0].method, 0) + 1
-            qs = [graph.nodes[g][k] for g, k in zip(tour.order, tour.nodes)]
-            return MotionResult(True, list(tour.order), qs, segments, tour.cost, "", repairs, book.checks, nodes)
-
-        def via(a, i, b, j, rec) -> float:
-            if rec.state is not Edge.COLLIDING or budget["vias"] <= 0:
-                return math.inf
-            budget["vias"] -= 1
-            ka, ki, kb, kj = _key(a, i, b, j)
-            qa, qb = graph.nodes[ka][ki], graph.nodes[kb][kj]
-            way = self.via_path(X_WB, qa, qb, rng, stop)
-            if way is None:
-                rec.state = Edge.NO_VIA
-                return math.inf
-            rec.state, rec.repair = Edge.VIA, way
-            return self._path_time(way)
-
-        def kto(a, i, b, j, rec) -> float:
-            if rec.state not in (Edge.COLLIDING, Edge.NO_VIA) or budget["kto"] <= 0:
-                return math.inf
-            budget["kto"] -= 1
-            ka, ki, kb, kj = _key(a, i, b, j)
-            qa, qb = graph.nodes[ka][ki], graph.nodes[kb][kj]
-            path = self.optimize(X_WB, [qa, qb])
-            if path is None:
-                rec.state = Edge.FAILED
-                return math.inf
-            rec.state, rec.repair = Edge.KTO, Piece(qa, qb, path, "kto")
-            return self._time(qa, qb)
-
-        def reopen(states: tuple[Edge, ...]) -> None:
-            """Let edges in these states cost their straight-line time again (a repair may use them)."""
-            for (a, i, b, j), rec in book.records.items():
-                if rec.state in states:
-                    graph.set_cost(a, i, b, j, float(graph.straight(a, b)[i, j]))
-
-        first = graph.best_tour()
-        if first is None:
-            return result(None, "no tour")
-        if (found := self.search(graph, book, self.blocked, stop)) is not None:
-            return result(found)
-        reopen((Edge.COLLIDING,))
-        if (found := self.search(graph, book, via, stop)) is not None:
-            return result(found)
-        if opt.shifted and time.process_time() < stop:
-            for g, k in zip(first.order, first.nodes):
-                graph.add_nodes(g, self.shifted(graph.nodes[g][k]))
-            if (found := self.search(graph, book, self.blocked, stop)) is not None:
-                return result(found)
-        reopen((Edge.COLLIDING, Edge.NO_VIA))
-        if (found := self.search(graph, book, kto, stop)) is not None:
-            return result(found)
-        if opt.rescue_repairs > 0 and time.process_time() < stop:
-            # The rescue: more via searches, for colliding edges no via search has been tried on yet
-            # (the steps above ran exactly as without it, so every tour they find is unchanged).
-            budget["vias"] = opt.rescue_repairs
-            reopen((Edge.COLLIDING,))
-            if (found := self.complete(graph, book, via, stop)) is not None:
-                return result(found)
-        if time.process_time() > stop:
-            return result(None, "motion time limit")
-        return result(None, "no collision-free motion found")
+    def result(self, state: PlanState, tour: Tour | None, *, reason: str = "", strategy: str = "") -> MotionResult:
+        """The motion result of a found tour (its segments made, via paths smoothed) or of none."""
+        graph, book = state.graph, state.book
+        nodes = [len(c) for c in graph.nodes]
+        if tour is None:
+            return MotionResult(success=False, reason=reason, edge_checks=book.checks, nodes=nodes)
+        segments, repairs = [], {}
+        for a, i, b, j in tour.edges():
+            pieces = self.segment(book, a, i, b, j, state.stop)
+            segments.append(pieces)
+            method = str(pieces[0].method)
+            repairs[method] = repairs.get(method, 0) + 1
+        return MotionResult(success=True, order=list(tour.order),
+                            configurations=[graph.nodes[g][k] for g, k in zip(tour.order, tour.nodes)],
+                            segments=segments, lower_bound=tour.cost, repairs=repairs,
+                            edge_checks=book.checks, nodes=nodes, strategy=strategy)
 
     def segment(self, book: EdgeBook, a: int, i: int, b: int, j: int, stop: float) -> list[Piece]:
         """The pieces that move from node i of goal a to node j of goal b: a straight line, a via path
@@ -668,31 +871,32 @@ class MotionPlanner:
         if rec.state is Edge.KTO:
             return [rec.repair if forward else _reverse_piece(rec.repair)]
         way = list(rec.repair) if forward else list(rec.repair)[::-1]
-        return self.finish(X_WB=book.X_WB, way=way, stop=stop)
+        return self.finish(book.placed, way, stop)
 
-    def finish(self, X_WB, way: "list[np.ndarray] | Piece", stop: float) -> list[Piece]:
+    def finish(self, placed: PlacedScene, way: "list[np.ndarray] | Piece", stop: float) -> list[Piece]:
         """The pieces of one segment: a straight line, a via path smoothed by KTO when that succeeds
         and is faster, or the via path itself (stopping at each via)."""
         if isinstance(way, Piece):
             return [way]
         if len(way) == 2:
             return [Piece(way[0], way[1])]
-        name = "via" if len(way) == 3 else "two vias"
+        vias = len(way) - 2
         if self.options.smooth and time.process_time() < stop:
-            path = self.optimize(X_WB, way, max_duration=self._path_time(way))
+            path = self.optimize(placed, way, max_duration=self._path_time(way))
             if path is not None:
-                return [Piece(way[0], way[-1], path, name + "+kto")]
-        return [Piece(way[i], way[i + 1], None, name if i == 0 else "straight") for i in range(len(way) - 1)]
+                return [Piece(way[0], way[-1], path, Method.of_vias(vias, smoothed=True))]
+        return [Piece(way[i], way[i + 1], None, Method.of_vias(vias) if i == 0 else Method.STRAIGHT)
+                for i in range(len(way) - 1)]
 
     # ---- via repairs -------------------------------------------------------------------------------
-    def via_path(self, X_WB, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator,
+    def via_path(self, placed: PlacedScene, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator,
                  stop: float) -> list[np.ndarray] | None:
         """[qa, via…, qb] with every straight edge collision-free (one via, else two), or None."""
-        ra, rb = self.retracts(X_WB, qa), self.retracts(X_WB, qb)
-        via = self.find_via(X_WB, qa, qb, rng, stop, ra + rb)
+        ra, rb = self.retracts(placed, qa), self.retracts(placed, qb)
+        via = self.find_via(placed, qa, qb, rng, stop, ra + rb)
         if via is not None:
             return [qa, via, qb]
-        vias = self.find_two_vias(X_WB, qa, qb, rng, stop, ra, rb)
+        vias = self.find_two_vias(placed, qa, qb, rng, stop, ra, rb)
         if vias is not None:
             return [qa, *vias, qb]
         return None
@@ -701,120 +905,113 @@ class MotionPlanner:
     RETRACT_DIRECTIONS = (("T", (0.0, 0.0, -1.0)), ("W", (0.0, 0.0, 1.0)), ("T", (1.0, 0.0, 0.0)),
                           ("T", (-1.0, 0.0, 0.0)), ("T", (0.0, 1.0, 0.0)), ("T", (0.0, -1.0, 0.0)))
 
-    def retract(self, X_WB, q: np.ndarray, offset_W: np.ndarray, steps: int = 8) -> np.ndarray:
+    def retract(self, placed: PlacedScene, q: np.ndarray, offset_W: np.ndarray, steps: int = 8) -> np.ndarray:
         """A configuration that moves the TCP from its pose at q by ``offset_W`` [m, world frame] with
         its orientation kept: damped-least-squares steps from q (approximate after ``steps``; a via
         needs no precision)."""
-        X_WT0 = self.scene.tcp_pose(X_WB, q, self._context)
+        X_WT0 = placed.tcp_pose(q, self._context)
         target = RigidTransform(X_WT0.rotation(), X_WT0.translation() + np.asarray(offset_W, float))
         qk = np.array(q, float)
         for _ in range(steps):
-            q_next, _, e = dls_step(self.scene, self._context, X_WB, qk, target, damping=0.01)
+            q_next, _, e = dls_step_at(placed, self._context, qk, target, damping=0.01)
             if np.linalg.norm(e) < 1e-4:
                 break
             qk = q_next
         return qk
 
-    def retracts(self, X_WB, q: np.ndarray) -> list[np.ndarray]:
+    def retracts(self, placed: PlacedScene, q: np.ndarray) -> list[np.ndarray]:
         """Retract configurations of q: the TCP moved back along its tool axis (−z of T), up (+z of
         W), then along ±x and ±y of T, by each of ``retract_distances`` [m], orientation kept. Only
         those that are collision-free and reachable from q by a free straight edge (coarse screen),
         in that order; along one direction, farther ones only after nearer ones passed."""
-        R_WT = self.scene.tcp_pose(X_WB, q, self._context).rotation().matrix()
+        R_WT = placed.tcp_pose(q, self._context).rotation().matrix()
         out = []
         for frame, u in self.RETRACT_DIRECTIONS:
             direction = R_WT @ np.asarray(u) if frame == "T" else np.asarray(u)
-            for d in self.options.retract_distances:
-                r = self.retract(X_WB, q, d * direction)
-                if not (self.scene.collision_free(X_WB, r) and self.scene.edge_free(X_WB, q, r, coarse=True)):
+            for d in self.vias.retract_distances:
+                r = self.retract(placed, q, d * direction)
+                if not (placed.collision_free(r) and placed.edge_free(q, r, coarse=True)):
                     break
                 out.append(r)
         return out
 
-    def _free_vias(self, X_WB, qa, qb, rng):
+    def _free_vias(self, placed: PlacedScene, qa, qb, rng):
         """``via_samples`` via samples for the edge qa → qb (see ``via_spread``), the collision-free ones."""
-        for v in self._sample_vias(qa, qb, rng, self.options.via_samples):
-            if self.scene.collision_free(X_WB, v):
+        for v in self._sample_vias(qa, qb, rng, self.vias.samples):
+            if placed.collision_free(v):
                 yield v
 
     def _sample_vias(self, qa, qb, rng, count):
         mid = 0.5 * (qa + qb)
-        lo, hi = one_turn(self.lower, self.upper)
-        n_near = int(round(count * (1.0 - self.options.via_uniform_share)))
+        n_near = int(round(count * (1.0 - self.vias.uniform_share)))
         for i in range(count):
             if i < n_near:
-                v = mid + rng.normal(0.0, self.options.via_spread, size=mid.shape)
+                v = mid + rng.normal(0.0, self.vias.spread, size=mid.shape)
             else:
-                v = rng.uniform(lo, hi)
+                v = sample_configuration(rng, self.lower, self.upper)
             yield np.clip(v, self.lower, self.upper)
 
-    def find_via(self, X_WB, qa, qb, rng, stop, first: list[np.ndarray] = ()) -> np.ndarray | None:
+    def find_via(self, placed: PlacedScene, qa, qb, rng, stop, first: list[np.ndarray] = ()) -> np.ndarray | None:
         """A configuration v with qa → v and v → qb both straight and free: the fastest of the first
         three found (the ``first`` candidates, then samples), screened with the coarse edge check and
         confirmed at full resolution."""
-        scene = self.scene
         found: list[tuple[float, np.ndarray]] = []
 
-        for v in itertools.chain(first, self._free_vias(X_WB, qa, qb, rng)):
+        for v in itertools.chain(first, self._free_vias(placed, qa, qb, rng)):
             if time.process_time() > stop or len(found) >= 3:
                 break
-            if scene.edge_free(X_WB, qa, v, coarse=True) and scene.edge_free(X_WB, v, qb, coarse=True):
+            if placed.edge_free(qa, v, coarse=True) and placed.edge_free(v, qb, coarse=True):
                 found.append((self._path_time([qa, v, qb]), v))
         for _, v in sorted(found, key=lambda f: f[0]):
-            if scene.edge_free(X_WB, qa, v) and scene.edge_free(X_WB, v, qb):
+            if placed.edge_free(qa, v) and placed.edge_free(v, qb):
                 return v
         return None
 
-    def find_two_vias(self, X_WB, qa, qb, rng, stop, retracts_a: list[np.ndarray] = (),
+    def find_two_vias(self, placed: PlacedScene, qa, qb, rng, stop, retracts_a: list[np.ndarray] = (),
                       retracts_b: list[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray] | None:
         """Two via configurations v1, v2: qa → v1 → v2 → qb all straight and free. Candidates are the
         retract configurations of qa (for v1) and qb (for v2) and samples; each new candidate is tested
         only against those kept so far (every pair once), with the coarse screen, and the first pair
         found is confirmed at full resolution."""
-        scene = self.scene
         from_a: list[np.ndarray] = []
         to_b: list[np.ndarray] = []
-        keep = self.options.two_via_keep
+        keep = self.vias.two_via_keep
 
         def confirmed(v1, v2) -> bool:
-            return scene.edge_free(X_WB, qa, v1) and scene.edge_free(X_WB, v1, v2) and scene.edge_free(X_WB, v2, qb)
+            return placed.edge_free(qa, v1) and placed.edge_free(v1, v2) and placed.edge_free(v2, qb)
 
         def stream():
             yield from ((v, "a") for v in retracts_a)
             yield from ((v, "b") for v in retracts_b)
-            yield from ((v, "ab") for v in self._free_vias(X_WB, qa, qb, rng))
+            yield from ((v, "ab") for v in self._free_vias(placed, qa, qb, rng))
 
         for v, side in stream():
             if time.process_time() > stop:
                 return None
-            if "a" in side and len(from_a) < keep and scene.edge_free(X_WB, qa, v, coarse=True):
+            if "a" in side and len(from_a) < keep and placed.edge_free(qa, v, coarse=True):
                 for v2 in to_b:
-                    if scene.edge_free(X_WB, v, v2, coarse=True) and confirmed(v, v2):
+                    if placed.edge_free(v, v2, coarse=True) and confirmed(v, v2):
                         return v, v2
                 from_a.append(v)
-            if "b" in side and len(to_b) < keep and scene.edge_free(X_WB, v, qb, coarse=True):
+            if "b" in side and len(to_b) < keep and placed.edge_free(v, qb, coarse=True):
                 for v1 in from_a:
-                    if v1 is not v and scene.edge_free(X_WB, v1, v, coarse=True) and confirmed(v1, v):
+                    if v1 is not v and placed.edge_free(v1, v, coarse=True) and confirmed(v1, v):
                         return v1, v
                 to_b.append(v)
         return None
 
-    def optimize(self, X_WB, waypoints: list[np.ndarray], max_duration: float | None = None):
+    def optimize(self, placed: PlacedScene, waypoints: list[np.ndarray], max_duration: float | None = None):
         """KTO from qa to qb (first and last waypoint), warm-started from the waypoint polyline, with
         velocity/acceleration bounds, a duration cost and clearance constraints; re-checked densely.
         ``max_duration`` [s] bounds the duration (a smoothed via path must beat the via path).
         Returns the path q(s), s ∈ [0, 1], as a BsplineTrajectory over the arm joints, or None."""
-        from pydrake.planning import KinematicTrajectoryOptimization
-        from pydrake.solvers import SnoptSolver
-        from pydrake.trajectories import BsplineTrajectory
-
-        scene, opt = self.scene, self.options
+        scene, opt = self.scene, self.kto
         plant = scene.plant
         nq = plant.num_positions()
         qa, qb = waypoints[0], waypoints[-1]
-        full = [scene.full_q(X_WB, w) for w in waypoints]
+        full = [placed.full_q(w) for w in waypoints]
         lb_time = self._path_time(waypoints)  # the polyline's time, stopping at every waypoint
-        n_ctrl = max(opt.kto_control_points, 2 * len(waypoints) + 2)  # room to bend at every via
+        n_ctrl = max(opt.control_points, 2 * len(waypoints) + 2)  # room to bend at every via
         kto = KinematicTrajectoryOptimization(nq, n_ctrl, spline_order=4)
         prog = kto.get_mutable_prog()
         kto.AddDurationCost(1.0)
@@ -837,8 +1034,8 @@ class MotionPlanner:
         # whose dq/ds vanishes at an end point is degenerate for it.
         # One constraint per scene, in its context: building one (or a context) visits every pair of
         # obstacles, per call.
-        collision = scene.minimum_distance_constraint(scene.options.margin + opt.kto_margin_share, 0.05)
-        for s in np.linspace(0.0, 1.0, opt.kto_clearance_samples)[1:-1]:
+        collision = scene.minimum_distance_constraint(scene.options.margin + opt.margin_share, 0.05)
+        for s in np.linspace(0.0, 1.0, opt.clearance_samples)[1:-1]:
             kto.AddPathPositionConstraint(collision, float(s))
         # Warm start: the polyline through the waypoints, as control points.
         s_way = np.linspace(0.0, 1.0, len(full))
@@ -864,6 +1061,6 @@ class MotionPlanner:
         if np.abs(arm[0] - qa).max() > 1e-6 or np.abs(arm[-1] - qb).max() > 1e-6:
             return None
         for k in range(len(arm) - 1):
-            if not scene.edge_free(X_WB, arm[k], arm[k + 1]):
+            if not placed.edge_free(arm[k], arm[k + 1]):
                 return None
         return path

@@ -35,7 +35,10 @@ from typing import Any
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from drake_bpo.solution import write_solution
+from drake_bpo.solver import TaskSolver
 from drake_bpo.space import rotation_to_rotvec, rotvec_to_rotation
+from drake_bpo.validate import validate
 
 #: defaults of ``solve --top``, ``--top-distance`` [m], ``--top-angle`` [deg]
 TOP_K, TOP_DISTANCE_M, TOP_ANGLE_DEG = 3, 0.10, 15.0
@@ -167,9 +170,6 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
     and the largest of the unchanged trajectory's worst goal miss (:func:`goal_miss`: how far a robot
     that nobody re-teaches puts its tool from the goals); ``cpu_s`` the CPU time [s] it all took.
     """
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.validate import validate
-
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a whole number >= 1, but got {samples!r}")
     if not (math.isfinite(margin) and margin >= 0):
@@ -280,9 +280,8 @@ class RobustObjective:
     budget, and a probe cut short by it counts as failed. A probe base is not held to the basePlacement
     box (``check_base_box=False``): the error is the mounting's, not the plan's.
 
-    Delegated to the wrapped solver, and only these (what Result.to_solution and the optimizers that
-    use the scene, SGD, read): ``task``, ``spec``, ``options``, ``scene``, ``goals``, ``ik`` and
-    ``cheap_reject``.
+    Delegated to the wrapped solver, and only these (what ``Result.to_solution`` reads): ``task``,
+    ``spec`` and ``options``. Optimizers get the solver's ``kinematics``, never the objective.
     """
 
     def __init__(self, solver, settings: RobustSettings | None = None):
@@ -294,13 +293,6 @@ class RobustObjective:
     task = _delegated("task")
     spec = _delegated("spec")
     options = _delegated("options")
-    scene = _delegated("scene")
-    goals = _delegated("goals")
-    ik = _delegated("ik")
-
-    def cheap_reject(self, X_WB: RigidTransform) -> str:
-        """The wrapped solver's reach stage (see ``TaskSolver.cheap_reject``)."""
-        return self.solver.cheap_reject(X_WB)
 
     def failed_probes(self, X_WB: RigidTransform, deadline: float | None = None) -> int:
         """How many of the probe perturbations of X_WB the solver fails at."""
@@ -401,9 +393,6 @@ def alternatives(task, solver, space, rows: list[dict], best_cost: float, out: P
     ``solver`` (a plain TaskSolver: the cycle time), its solution written as ``solution_<rank>.json``
     in ``out`` and validated. Returns (placement, solution or None) per row; ``say`` reports a
     re-evaluation that does not reproduce the trace's cost to :data:`REPRODUCE_TOL_S`."""
-    from drake_bpo.solution import write_solution
-    from drake_bpo.validate import validate
-
     found = []
     for rank, row in enumerate(rows, start=2):
         X_WB = space.to_pose(row_params(row))

@@ -27,12 +27,17 @@ Units: m, rad. Frames: W world, B base, T TCP, G goal.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.geometry import Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
+
+from drake_bpo.mesh_distance import PairDistance
+
+# scipy.optimize (~0.4 s to import) is imported inside _best_within, the one function that needs it
 
 #: distances beyond this [m] are not measured (reported as this much)
 INFLUENCE = 0.1
@@ -232,8 +237,6 @@ class _Placer:
     def closest(self, X_WT: RigidTransform):
         """The closest (TCP-rigid geometry, obstacle) pair within the influence, or None; on a failed
         distance query a pair at -inf."""
-        from drake_bpo.mesh_distance import PairDistance
-
         if not self.ids:
             return None
         try:
@@ -314,8 +317,6 @@ def precheck(scene, goals, needed: float, *, samples: int = 48, refine: int = 2,
             clearance; ``refine``: local searches from the best of them.
         seed: of those draws (the verdict depends on the task and these arguments only).
     """
-    import time
-
     t0 = time.process_time()
     geometries = tcp_rigid_geometries(scene)
     placer = _Placer(scene, geometries)

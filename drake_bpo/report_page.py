@@ -35,16 +35,22 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from drake_bpo import __version__
 from drake_bpo.errors import InputError
+from drake_bpo.jsonio import (Source, expect_dict, expect_list, expect_number, expect_str, expect_str_list,
+                              expect_vector, get, join, read_json_file)
 from drake_bpo.placements import Placement
+from drake_bpo.solution import Solution, load_solution
+from drake_bpo.space import pose_from_xyz_rotvec, rotation_to_rotvec
+from drake_bpo.task import Task, load_task
+from drake_bpo.urdf_robot import load_robot
+from drake_bpo.viz import Viewer, check_solution, new_meshcat, write_page
 
-if TYPE_CHECKING:  # pragma: no cover
-    from drake_bpo.solution import Solution
-    from drake_bpo.task import Task
+# matplotlib is imported inside convergence_svg, the one function that needs it
 
 REPORT_FILE = "report.html"
 #: the colours of the ghost bases of ranks 2, 3, … (cycled), RGB; the robot itself stands at rank 1
@@ -96,10 +102,6 @@ def read_solve_folder(folder: str | Path, *, task: Task | str | Path | None = No
         InputError: naming the file and the field: no such folder, no or malformed run.json, a run
             without success, a missing or unreadable task or solution file, a malformed trace.csv.
     """
-    from drake_bpo.jsonio import read_json_file
-    from drake_bpo.solution import load_solution
-    from drake_bpo.viz import check_solution
-
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(folder, "", "no such folder (expected the output folder of drake-bpo solve)")
@@ -128,8 +130,6 @@ def read_solve_folder(folder: str | Path, *, task: Task | str | Path | None = No
 def _task(task: Task | str | Path | None, run: dict, run_json: Path, folder: Path) -> Task:
     """The task given, or the one run.json's ``task_file`` names (relative: to the working folder, else
     to the run folder); InputError naming run.json's field when there is none, or another task."""
-    from drake_bpo.task import Task, load_task
-
     if task is None:
         name = run.get("task_file")
         if not isinstance(name, str) or not name:
@@ -148,9 +148,6 @@ def _task(task: Task | str | Path | None, run: dict, run_json: Path, folder: Pat
 def _placements(value: Any, run_json: Path, folder: Path) -> list[Placement]:
     """run.json's ``placements``, checked: a non-empty list in rank order 1, 2, …, each with its solution
     file in the folder."""
-    from drake_bpo.jsonio import (Source, expect_dict, expect_list, expect_number, expect_str, expect_str_list,
-                                  expect_vector, get, join)
-
     src = Source(str(run_json), InputError)
     out = []
     for i, item in enumerate(expect_list(value, "placements", src, min_length=1)):
@@ -193,9 +190,6 @@ def _placements(value: Any, run_json: Path, folder: Path) -> list[Placement]:
 
 def _single_placement(run: dict, run_json: Path, best: Solution) -> Placement:
     """The one placement of a run.json without ``placements``: its best, at solution.json's base."""
-    from drake_bpo.jsonio import Source, expect_number, get
-    from drake_bpo.space import rotation_to_rotvec
-
     src = Source(str(run_json), InputError)
     cost = expect_number(get(run, "best_cost_s", "", src), "best_cost_s", src, positive=True)
     evaluation = run.get("best_eval")
@@ -253,8 +247,6 @@ def write_report(folder: str | Path, path: str | Path | None = None, *, task: Ta
     Raises:
         InputError: see :func:`read_solve_folder`; or when the page cannot be written.
     """
-    from drake_bpo.viz import write_page
-
     data = read_solve_folder(folder, task=task)
     path = Path(path) if path is not None else data.folder / REPORT_FILE
     return write_page(path, report_html(data, scene=scene_html(data, port=port)))
@@ -273,13 +265,8 @@ def ghost_label(rank: int) -> str:
 def scene_html(data: SolveFolder, *, port: int | None = 0) -> str:
     """Meshcat's static page: the task, the best placement's trajectory animated, the other placements
     as ghost bases."""
-    from drake_bpo.space import pose_from_xyz_rotvec
-    from drake_bpo.viz import Viewer, new_meshcat
-
     robot = None
     if data.run.get("robot"):  # a URDF robot: run.json holds the arguments it was loaded with
-        from drake_bpo.urdf_robot import load_robot
-
         robot = load_robot(**data.run["robot"])
     viewer = Viewer(data.task, meshcat=new_meshcat(port, quiet=True), spec=robot)
     viewer.show_solution(data.best, file=data.folder / data.placements[0].solution)
@@ -290,8 +277,6 @@ def scene_html(data: SolveFolder, *, port: int | None = 0) -> str:
 
 def report_html(data: SolveFolder, *, scene: str) -> str:
     """The whole page, with ``scene`` (a complete HTML document) in its iframe."""
-    from drake_bpo import __version__
-
     run = data.run
     title = f"Base placement for {data.task.id}"
     return "\n".join([
@@ -580,17 +565,3 @@ def _mm(x: Any) -> str:
 
 
 # ---- the command line -------------------------------------------------------------------------------------
-def report_cli(args: Any) -> int:
-    """``drake-bpo view FOLDER [--html PATH]``: write the report page of a solve output folder."""
-    import sys
-
-    extra = [name for name, given in (("SOLUTION", args.solution is not None), ("--base", args.base is not None))
-             if given]
-    if extra:
-        print(f"drake-bpo view: error: {args.task} is a folder (a solve output): its report page takes no "
-              f"{' or '.join(extra)}", file=sys.stderr)
-        return 2
-    path = write_report(args.task, args.html, port=args.port if args.port is not None else 0)
-    print(f"wrote {path}")
-    return 0
-

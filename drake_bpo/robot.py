@@ -12,6 +12,7 @@ Units: m, rad, rad/s, rad/s², N·m.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import xml.etree.ElementTree as ET
@@ -22,12 +23,16 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex, RevoluteJoint
+import yaml
 
+from drake_bpo import cache
 from drake_bpo.errors import RobotError
+
+# scipy.optimize (~0.4 s to import) is imported inside compute_reach, which runs only on a reach-cache miss
 
 STUDY_ORDER: tuple[str, ...] = ("105", "2", "2", "24", "2", "25", "1", "1", "1", "GEP2010IL")
 
@@ -141,8 +146,6 @@ class RobotSpec:
     def content_hash(self) -> str:
         """A hash of everything the robot is built from (the module files and the order): the key of
         on-disk caches (the reach)."""
-        import hashlib
-
         h = hashlib.sha256()
         for m in self.modules:
             h.update(m.id.encode() + b"\0" + m.file.read_bytes())
@@ -431,7 +434,7 @@ def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
     def tcp(q):
         return robot.tcp_pose(q).translation()
 
-    lo, hi = one_turn(lim.q_lower, lim.q_upper)
+    lo, hi = one_turn(lim.q_lower, lim.q_upper)  # the sample box, and the bounds of the refinement below
     qs = rng.uniform(lo, hi, size=(samples, n))
 
     p_TW = wrist_point(robot)
@@ -467,6 +470,14 @@ def one_turn(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return lo, np.minimum(upper, lo + 2 * math.pi)
 
 
+def sample_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray,
+                         size: tuple[int, ...] | None = None) -> np.ndarray:
+    """Arm configuration(s) [rad] drawn uniformly from :func:`one_turn` of the joint limits: one, or
+    ``size + (n,)`` of them."""
+    lo, hi = one_turn(lower, upper)
+    return rng.uniform(lo, hi) if size is None else rng.uniform(lo, hi, size=tuple(size) + lo.shape)
+
+
 def _on_first_axis(robot: Robot, p_B: np.ndarray) -> np.ndarray:
     """p_B [m] projected onto J1's axis (a line in B at q = 0)."""
     robot.plant.SetPositions(robot._context, np.zeros(robot.num_joints))
@@ -484,10 +495,6 @@ REACH_VERSION = "reach-1"
 
 def cached_reach(robot: Robot) -> Reach:
     """:func:`compute_reach`, cached on disk (``drake_bpo.cache``) by a hash of the module files and order."""
-    import hashlib
-
-    from drake_bpo import cache
-
     h = hashlib.sha256(REACH_VERSION.encode())
     h.update(robot.spec.content_hash().encode())
     key = h.hexdigest()[:32]
@@ -719,8 +726,6 @@ def export_limits(spec: RobotSpec, path: str | Path | None = None, urdf: str | N
     ``acceleration`` |q̈| [rad/s²], ``effort`` |τ| [N·m] (``.inf``: none). ``urdf`` names the URDF file
     they belong to. Position limits stay in the URDF's ``<limit lower upper>``. Read it with
     :func:`read_limits`."""
-    import yaml
-
     robot = Robot(spec)
     lim = robot.limits
     joints = [{"name": f"m{robot.parts.instances.index(j.model_instance())}_{j.name()}",
@@ -746,8 +751,6 @@ def read_limits(path: str | Path, partial: bool = False) -> dict[str, dict[str, 
         RobotError: naming the file and the field (``joints[i].acceleration``) when it cannot be read, a
             field is missing, a value is not a non-negative number, or a joint name repeats.
     """
-    import yaml
-
     try:
         raw = yaml.safe_load(Path(path).read_text())
     except OSError as e:

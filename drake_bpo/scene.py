@@ -7,6 +7,9 @@ Frames: W world, B the robot's base (its first module's ``base`` connector, or a
 T the TCP.
 Configurations: ``q_full`` is the plant's whole position vector (base joints and arm joints);
 ``q`` is the arm's joint vector J1..Jn [rad]. :meth:`Scene.full_q` and :meth:`Scene.arm_q` convert.
+One evaluation binds its base pose once: ``scene.at(X_WB)`` is a :class:`PlacedScene`, whose queries
+(collision and edge checks, distances, the TCP pose, gravity torques) take arm configurations only; the
+Scene's own queries take the base pose with each call and ask the placed scene.
 Drake objects do not pickle: each worker process builds its own Scene.
 
 Large scenes. SceneGraph keeps one filtered pair for every two proximity geometries on the same frame
@@ -21,6 +24,7 @@ any collision verdict or any distance up to that margin. Scenes with at least
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 import time
@@ -30,16 +34,21 @@ from functools import cached_property
 
 import numpy as np
 from pydrake.common import Parallelism
-from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.geometry import Box, Capsule, CollisionFilterDeclaration, Convex, Cylinder, Ellipsoid, Mesh, Sphere
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
+from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, RevoluteJoint, SpatialInertia, UnitInertia,
                                     WeldJoint)
-from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.planning import RobotCollisionType, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import Context
 
+from drake_bpo.mesh_distance import MeshDistance
+from drake_bpo.meshes import convex_pieces
 from drake_bpo.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
 from drake_bpo.task import Shape, Task
+
+# tqdm is imported inside _add_obstacles, for its progress bar on large scenes
 
 OBSTACLE_COLOR = np.array([0.8, 0.45, 0.2, 0.6])  # RGBA
 
@@ -220,8 +229,6 @@ class Scene:
     def _exclude_adjacent_modules(self, plant, scene_graph) -> None:
         """SceneGraph filters (used by IK's distance constraints): no collisions between neighbouring
         modules nor within a module. All other robot pairs and every robot–obstacle pair are checked."""
-        from pydrake.geometry import CollisionFilterDeclaration
-
         manager = scene_graph.collision_filter_manager()
         for group in self._module_groups():
             manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(group)))
@@ -234,8 +241,6 @@ class Scene:
         setting them again pair by pair changed only pairs of bodies without collision geometry and
         re-applied the whole filter matrix to each of its contexts per pair, O(N²) in the obstacles
         each time (9.5 s of the 11 s build at 1000 boxes)."""
-        import logging
-
         t0 = time.perf_counter()
         self._say("building the collision checker …")
         instances = [self.base_instance, *self.robot.instances]
@@ -281,10 +286,15 @@ class Scene:
     def full_q(self, X_WB: RigidTransform | None, q: np.ndarray) -> np.ndarray:
         """The plant's position vector for base pose X_WB and arm q; ``X_WB=None`` is the scene's
         ``fixed_base`` (the identity on a scene without one)."""
-        q_full = np.zeros(self.plant.num_positions())
-        q_full[self.base_q_index] = self.base_coordinates(self.base_pose(X_WB))
-        q_full[self.arm_q_index] = q
-        return q_full
+        return self.at(X_WB).full_q(q)
+
+    def at(self, X_WB: "Base") -> "PlacedScene":
+        """The scene with its base at X_WB (``None``: the scene's ``fixed_base``, the identity on a scene
+        without one): queries on arm configurations only, for one evaluation. A placed scene of this
+        scene is returned as it is, so a function can take either (:data:`Base`)."""
+        if isinstance(X_WB, PlacedScene) and X_WB.scene is self:
+            return X_WB
+        return PlacedScene(self, X_WB)
 
     def arm_q(self, q_full: np.ndarray) -> np.ndarray:
         return np.asarray(q_full)[self.arm_q_index]
@@ -293,23 +303,20 @@ class Scene:
         """The plant's context inside a diagram context (default: the scene's own)."""
         return self.plant.GetMyMutableContextFromRoot(context or self.context)
 
+    # The queries below at a base pose X_WB are those of ``self.at(X_WB)`` (:class:`PlacedScene`),
+    # for callers that hold a base pose rather than a placed scene.
     def set_configuration(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> Context:
         """Set base pose and arm q in a diagram context; returns the plant context."""
-        pc = self.plant_context(context)
-        self.plant.SetPositions(pc, self.full_q(X_WB, q))
-        return pc
+        return self.at(X_WB).set_configuration(q, context)
 
     def tcp_pose(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> RigidTransform:
         """X_WT: the TCP pose in world at base pose X_WB and arm q."""
-        pc = self.set_configuration(X_WB, q, context)
-        return self.robot.tcp_frame.CalcPoseInWorld(pc)
+        return self.at(X_WB).tcp_pose(q, context)
 
     @cached_property
     def mesh_distance(self):
         """The exact distances to the mesh obstacles' triangles
         (:class:`drake_bpo.mesh_distance.MeshDistance`), built on first use."""
-        from drake_bpo.mesh_distance import MeshDistance
-
         return MeshDistance(self)
 
     def _exact(self, exact: bool | None) -> bool:
@@ -318,58 +325,122 @@ class Scene:
         return bool(self.mesh_pieces) and (self.options.exact_meshes if exact is None else exact)
 
     def collision_free(self, X_WB: RigidTransform | None, q: np.ndarray, exact: bool | None = None) -> bool:
-        """True when the robot at (X_WB, q) is free of obstacles and of itself (checker paddings);
-        with ``exact`` (default ``options.exact_meshes``) a rejection near a mesh obstacle is decided
-        on the mesh's triangles.
+        """:meth:`PlacedScene.collision_free` at base pose X_WB."""
+        return self.at(X_WB).collision_free(q, exact)
+
+    def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False,
+                  exact: bool | None = None) -> bool:
+        """:meth:`PlacedScene.edge_free` at base pose X_WB."""
+        return self.at(X_WB).edge_free(q_a, q_b, coarse, exact)
+
+    def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
+                     which: str = "all", exact_below: float | None = None) -> float:
+        """:meth:`PlacedScene.min_distance` at base pose X_WB."""
+        return self.at(X_WB).min_distance(q, influence, which, exact_below)
+
+    def gravity_torque(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> np.ndarray:
+        """Static joint torques [N·m] needed to hold the arm still at q under the task's gravity."""
+        return self.at(X_WB).gravity_torque(q, context)
+
+
+class PlacedScene:
+    """A scene with its base at one pose X_WB (world frame), for the queries of one evaluation: each
+    takes arm configurations q [rad] only. The base coordinates are computed once, here; ``X_WB`` None
+    is the scene's ``fixed_base`` (the identity on a scene without one). Made by :meth:`Scene.at`.
+
+    Attributes:
+        scene: the scene.
+        X_WB: the base pose as given (None: the scene's fixed base).
+    """
+
+    def __init__(self, scene: Scene, X_WB: RigidTransform | None):
+        self.scene, self.X_WB = scene, X_WB
+        self._q_base = np.zeros(scene.plant.num_positions())  # the base's coordinates, the arm at 0
+        self._q_base[scene.base_q_index] = scene.base_coordinates(scene.base_pose(X_WB))
+
+    @property
+    def base_coordinates(self) -> np.ndarray:
+        """Virtual base joint positions [x, y, z (m), roll, pitch, yaw (rad)] of the base pose."""
+        return self._q_base[self.scene.base_q_index].copy()
+
+    def full_q(self, q: np.ndarray) -> np.ndarray:
+        """The plant's position vector for arm q at this base."""
+        q_full = self._q_base.copy()
+        q_full[self.scene.arm_q_index] = q
+        return q_full
+
+    def set_configuration(self, q: np.ndarray, context: Context | None = None) -> Context:
+        """Set this base and arm q in a diagram context (default: the scene's own); returns the plant
+        context."""
+        scene = self.scene
+        pc = scene.plant_context(context)
+        scene.plant.SetPositions(pc, self.full_q(q))
+        return pc
+
+    def tcp_pose(self, q: np.ndarray, context: Context | None = None) -> RigidTransform:
+        """X_WT: the TCP pose in world at arm q."""
+        return self.scene.robot.tcp_frame.CalcPoseInWorld(self.set_configuration(q, context))
+
+    def gravity_torque(self, q: np.ndarray, context: Context | None = None) -> np.ndarray:
+        """Static joint torques [N·m] needed to hold the arm still at q under the task's gravity."""
+        scene = self.scene
+        tau_g = scene.plant.CalcGravityGeneralizedForces(self.set_configuration(q, context))
+        return -tau_g[scene.arm_v_index]
+
+    def collision_free(self, q: np.ndarray, exact: bool | None = None) -> bool:
+        """True when the robot at arm q is free of obstacles and of itself (checker paddings); with
+        ``exact`` (default ``options.exact_meshes``) a rejection near a mesh obstacle is decided on the
+        mesh's triangles.
 
         FCL's GJK can fail on a nearly touching pair (e.g. two capsules 1e-13 m apart raise "The
         origin is outside of the polytope"); a configuration that cannot be checked counts as
         colliding, here and in :meth:`edge_free` and :meth:`min_distance`."""
+        scene = self.scene
         try:
-            free = bool(self.checker.CheckConfigCollisionFree(self.full_q(X_WB, q)))
+            free = bool(scene.checker.CheckConfigCollisionFree(self.full_q(q)))
         except RuntimeError:
             free = False
-        if free or not self._exact(exact):
+        if free or not scene._exact(exact):
             return free
-        return self.mesh_distance.free(X_WB, q, self.options.margin)
+        return scene.mesh_distance.free(self.X_WB, q, scene.options.margin)
 
-    def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False,
-                  exact: bool | None = None) -> bool:
-        """True when the straight joint-space segment q_a → q_b is collision-free (checked every
+    def edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False, exact: bool | None = None) -> bool:
+        """True when the straight joint-space segment q_a → q_b [rad] is collision-free (checked every
         ``edge_step_size`` rad, after a pass at ``coarse_edge_step``).
 
         ``coarse=True`` runs only the coarse pass: False is then certain, True means "probably free"
         (a screen for candidates that are fully checked later). With ``exact`` (default
-        ``options.exact_meshes``) a rejected edge is checked again step by step, the steps the checker rejects on the mesh
-        obstacles' triangles."""
-        free = self._checker_edge_free(X_WB, q_a, q_b, coarse)
-        if free or not self._exact(exact):
+        ``options.exact_meshes``) a rejected edge is checked again step by step, the steps the checker
+        rejects on the mesh obstacles' triangles."""
+        scene = self.scene
+        free = self._checker_edge_free(q_a, q_b, coarse)
+        if free or not scene._exact(exact):
             return free
-        step = self.options.coarse_edge_step
-        step = step if coarse and step > self.options.edge_step_size else self.options.edge_step_size
-        return self.mesh_distance.edge_too_close(X_WB, q_a, q_b, step, self.options.margin) is None
+        opt = scene.options
+        step = opt.coarse_edge_step if coarse and opt.coarse_edge_step > opt.edge_step_size else opt.edge_step_size
+        return scene.mesh_distance.edge_too_close(self.X_WB, q_a, q_b, step, opt.margin) is None
 
-    def _checker_edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray,
-                           coarse: bool) -> bool:
+    def _checker_edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool) -> bool:
         """:meth:`edge_free` by the collision checker alone."""
-        checker, a, b = self.checker, self.full_q(X_WB, q_a), self.full_q(X_WB, q_b)
-        step = self.options.coarse_edge_step
+        scene = self.scene
+        checker, a, b = scene.checker, self.full_q(q_a), self.full_q(q_b)
+        step = scene.options.coarse_edge_step
         try:
-            if step > self.options.edge_step_size:
+            if step > scene.options.edge_step_size:
                 checker.set_edge_step_size(step)
                 try:
                     free = checker.CheckEdgeCollisionFree(a, b)
                 finally:
-                    checker.set_edge_step_size(self.options.edge_step_size)
+                    checker.set_edge_step_size(scene.options.edge_step_size)
                 if not free or coarse:
                     return bool(free)
             return bool(checker.CheckEdgeCollisionFree(a, b))
         except RuntimeError:  # an uncheckable configuration on the edge (see collision_free)
             return False
 
-    def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
-                     which: str = "all", exact_below: float | None = None) -> float:
-        """Smallest signed distance [m] less the scene's ``margin`` over the non-filtered pairs,
+    def min_distance(self, q: np.ndarray, influence: float = 0.1, which: str = "all",
+                     exact_below: float | None = None) -> float:
+        """Smallest signed distance [m] less the scene's ``margin`` over the non-filtered pairs at arm q,
         capped at ``influence``: ``which`` = 'all', 'env' (robot–obstacle) or 'self' (robot–robot);
         −inf when the distance query fails (see :meth:`collision_free`). With
         ``options.exact_meshes`` a mesh obstacle is measured on its triangles when the checker's
@@ -379,14 +450,13 @@ class Scene:
         Raises:
             ValueError: when ``influence`` exceeds ``cull_margin`` on a scene that left obstacles out
                 (a distance that far could be to an obstacle it does not hold)."""
-        from pydrake.planning import RobotCollisionType
-
-        if influence > self.options.cull_margin and self.obstacles_kept < self.obstacle_shapes:
+        scene = self.scene
+        if influence > scene.options.cull_margin and scene.obstacles_kept < scene.obstacle_shapes:
             raise ValueError(f"min_distance: influence {influence} m exceeds the scene's cull_margin "
-                             f"{self.options.cull_margin} m, within which it holds every obstacle")
+                             f"{scene.options.cull_margin} m, within which it holds every obstacle")
 
         try:
-            clearance = self.checker.CalcRobotClearance(self.full_q(X_WB, q), influence)
+            clearance = scene.checker.CalcRobotClearance(self.full_q(q), influence)
         except RuntimeError:
             return -math.inf
         d = clearance.distances()
@@ -394,30 +464,26 @@ class Scene:
             wanted = RobotCollisionType.kEnvironmentCollision if which == "env" else RobotCollisionType.kSelfCollision
             d = d[[t == wanted for t in clearance.collision_types()]] if d.size else d
         d_min = float(d.min()) if d.size else influence
-        if d_min >= (influence if exact_below is None else exact_below) or not self._exact(None) or which == "self":
+        if d_min >= (influence if exact_below is None else exact_below) or not scene._exact(None) or which == "self":
             return d_min
-        return self._exact_min_distance(X_WB, q, influence, which)
+        return self._exact_min_distance(q, influence, which)
 
-    def _exact_min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float, which: str) -> float:
+    def _exact_min_distance(self, q: np.ndarray, influence: float, which: str) -> float:
         """:meth:`min_distance` with the mesh obstacles' triangles instead of their pieces."""
-        margin = self.options.margin
+        margin = self.scene.options.margin
         try:
-            pairs = self.mesh_distance.pairs(X_WB, q, influence + margin)
+            pairs = self.scene.mesh_distance.pairs(self.X_WB, q, influence + margin)
         except RuntimeError:
             return -math.inf
         d = [p.distance - margin for p in pairs if which == "all" or p.kind != "self"]
         return min([influence, *d])
 
-    def gravity_torque(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> np.ndarray:
-        """Static joint torques [N·m] needed to hold the arm still at q under the task's gravity."""
-        pc = self.set_configuration(X_WB, q, context)
-        tau_g = self.plant.CalcGravityGeneralizedForces(pc)
-        return -tau_g[self.arm_v_index]
+
+#: A base pose X_WB (None: the scene's fixed base) or a scene placed at one (:meth:`Scene.at`).
+Base = RigidTransform | PlacedScene | None
 
 
 def _friction():
-    from pydrake.multibody.plant import CoulombFriction
-
     return CoulombFriction(0.5, 0.5)
 
 
@@ -430,8 +496,6 @@ def _drake_shapes(shape: Shape) -> list[tuple[object, RigidTransform]]:
     if shape.kind == "cylinder":
         return [(Cylinder(shape.radius, shape.length), shape.X_WS)]
     if shape.kind == "mesh":
-        from drake_bpo.meshes import convex_pieces
-
         return [(Convex(str(p)), shape.X_WS) for p in convex_pieces(shape.mesh_file, tuple(shape.scale))]
     raise ValueError(f"unknown shape kind {shape.kind!r}")
 

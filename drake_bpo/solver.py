@@ -9,8 +9,12 @@ The stages follow the study's filter order (its Figure 2); each rejects early wi
 ``ik``                 pose-only IK per goal (``drake_bpo.ik``)
 ``collision_free_ik``  IK solutions clear of obstacles and self by the margin, static torque ok
 ``motion``             collision-free tour through the goals without RRT (``drake_bpo.motion``)
-``timing``             time-optimal rest-to-rest timing (``drake_bpo.timing``) and the sampled cycle
+``timing``             time-optimal rest-to-rest timing and the sampled cycle
+                       (``drake_bpo.timing.time_plan``)
 =====================  =========================================================================
+
+Past the reach stage the base pose is bound once, ``scene.at(X_WB)`` (a ``drake_bpo.scene.PlacedScene``):
+the IK, motion and timing stages take that, and their queries arm configurations only.
 
 The cost J is the cycle time [s] of the closed tour (the last goal visited → the first → … → the last,
 a dwell at each goal); a failure at any stage costs ``failure_cost``. Where the task leaves the order
@@ -30,16 +34,22 @@ import hashlib
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from pydrake.math import RigidTransform
+from pydrake.planning import RobotCollisionType
 
 from drake_bpo.ik import GoalIK, IKOptions
+from drake_bpo.kinematics import Kinematics
 from drake_bpo.motion import MotionOptions, MotionPlanner
 from drake_bpo.reachability import Precheck, precheck
 from drake_bpo.robot import Reach, Robot, RobotDescription, robot_spec
 from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
+from drake_bpo.solution import Solution
+from drake_bpo.space import rotation_to_rotvec
 from drake_bpo.task import Task
+from drake_bpo.timing import Cycle, time_plan
 
 STAGES = ("base", "reach", "ik", "collision_free_ik", "motion", "timing")
 
@@ -110,17 +120,6 @@ def pose_rng(X_WB: RigidTransform) -> np.random.Generator:
 
 
 @dataclass
-class Trajectory:
-    """The sampled cycle: t [s] (N,), q [rad], dq [rad/s], ddq [rad/s²] (N, n), goal2time [s]."""
-
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    ddq: np.ndarray
-    goal2time: dict[str, float]
-
-
-@dataclass
 class Result:
     """The outcome of one evaluation.
 
@@ -134,7 +133,7 @@ class Result:
         ik_solutions: per goal (task order), the collision-free IK postures found [rad].
         order: the goal IDs in the order the tour visits them (the cycle starts and ends at the last).
         configurations: per goal in visiting order, the configuration the tour uses [rad].
-        trajectory: the sampled cycle on success.
+        trajectory: the sampled cycle on success (``drake_bpo.timing.Cycle``: t [s], q [rad], dq, ddq, goal2time).
         motion_methods: how many segments each method produced ('straight', 'kto', 'via', ...).
         cpu_time: CPU seconds [s] of the whole evaluation.
         score: the value an objective other than the cycle time gave this base [s]
@@ -151,14 +150,10 @@ class Result:
     ik_solutions: list[list[np.ndarray]] = field(default_factory=list)
     order: list[str] = field(default_factory=list)
     configurations: list[np.ndarray] = field(default_factory=list)
-    trajectory: Trajectory | None = None
+    trajectory: Cycle | None = None
     motion_methods: dict[str, int] = field(default_factory=dict)
     cpu_time: float = 0.0
     score: float | None = None
-
-    @property
-    def cycle_time(self) -> float | None:
-        return self.cost if self.success else None
 
     @property
     def objective(self) -> float:
@@ -167,8 +162,6 @@ class Result:
 
     def summary_dict(self) -> dict:
         """JSON-ready summary (no trajectory)."""
-        from drake_bpo.space import rotation_to_rotvec
-
         return {
             "success": self.success, "cost_s": self.cost, "stage": self.stage, "reason": self.reason,
             "base_xyz_m": self.X_WB.translation().tolist(),
@@ -197,8 +190,6 @@ class Result:
 
     def to_solution(self, solver: "TaskSolver"):
         """The CoBRA solution of a successful result."""
-        from drake_bpo.solution import Solution
-
         if not self.success or self.trajectory is None:
             raise ValueError(f"only a successful result has a solution, but this one failed at {self.stage!r}")
         tr = self.trajectory
@@ -255,6 +246,12 @@ class TaskSolver:
         if self.options.precheck:
             self.precheck = precheck(self.scene, self.goals, self.scene.options.margin)
 
+    @cached_property
+    def kinematics(self) -> Kinematics:
+        """What an optimizer may know of the robot at this task (``drake_bpo.kinematics``): TCP poses,
+        DLS steps, the collision test and :meth:`cheap_reject` as its reach test."""
+        return Kinematics(self.scene, self.goals, self.cheap_reject)
+
     # ---- cheap filters -------------------------------------------------------------------------------
     def reachable(self, X_WB: RigidTransform) -> str:
         """'' if every goal passes the reach tests from X_WB, else the reason."""
@@ -272,8 +269,6 @@ class TaskSolver:
             clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
         except RuntimeError:  # FCL's GJK failed on a touching pair: cannot be shown clear
             return False
-        from pydrake.planning import RobotCollisionType
-
         # obstacles only: at q = 0 an arm may be folded onto its pedestal (a Jaco), which says nothing
         # about the configurations it will take
         d, robot, kinds = clearance.distances(), clearance.robot_indices(), clearance.collision_types()
@@ -326,11 +321,12 @@ class TaskSolver:
         if why:
             return done("reach", why)
 
+        placed = self.scene.at(X_WB)  # the base pose, bound once for the stages below
         t0 = time.process_time()
         times["ik"] = times["collision_free_ik"] = 0.0
         solutions: list[list[np.ndarray]] = []
         for i, g in enumerate(self.goals):
-            r = self.ik.solve_goal(i, X_WB, deadline)
+            r = self.ik.solve_goal(i, placed, deadline)
             times["ik"] += r.pose_seconds
             times["collision_free_ik"] += r.clearance_seconds
             solutions.append(r.solutions)
@@ -344,7 +340,7 @@ class TaskSolver:
 
         t0 = time.process_time()
         try:
-            plan = self.motion.plan(X_WB, solutions, pose_rng(X_WB), deadline, free_order=self.free_order)
+            plan = self.motion.plan(placed, solutions, pose_rng(X_WB), deadline, free_order=self.free_order)
         except RuntimeError as e:  # a Drake failure inside a repair is a failed stage
             times["motion"] = time.process_time() - t0
             return done("motion", f"motion planning failed: {e}")
@@ -356,50 +352,11 @@ class TaskSolver:
         res.order = [self.goals[k].id for k in plan.order]
 
         t0 = time.process_time()
-        cycle = self._time(X_WB, plan)
+        cycle = time_plan(placed, plan, [g.id for g in self.goals], torque=self.torque, dwell=opt.dwell,
+                          time_step=self.task.time_step)
         times["timing"] = time.process_time() - t0
         if cycle is None:
             return done("timing", "time-optimal timing failed")
-        res.trajectory = Trajectory(cycle.t, cycle.q, cycle.dq, cycle.ddq, dict(cycle.goal2time))
+        res.trajectory = cycle
         res.success, res.cost = True, float(cycle.duration)
         return done("done")
-
-    def _time_smooth(self, X_WB: RigidTransform, path):
-        """Toppra on a smooth path. Toppra enforces the limits at its grid points only, so between them
-        a curved path can exceed them slightly: time against slightly scaled limits and keep the
-        first timing whose samples (every 5 ms) respect the true ones."""
-        from dataclasses import replace
-
-        from drake_bpo.timing import time_path
-
-        lim = self.scene.limits
-        for f in (0.995, 0.97, 0.9):
-            scaled = replace(lim, v_max=f * lim.v_max, a_max=f * lim.a_max, tau_max=f * lim.tau_max)
-            seg = time_path(self.scene, X_WB, path, torque=self.torque, limits=scaled)
-            if seg is None:
-                return None
-            _, dq, ddq = seg.sample(np.linspace(0.0, seg.duration, max(int(seg.duration / 0.005), 2)))
-            if np.all(np.abs(dq) <= lim.v_max) and np.all(np.abs(ddq) <= lim.a_max):
-                return seg
-        return None
-
-    def _time(self, X_WB: RigidTransform, plan):
-        from drake_bpo.timing import ChainSegment, sample_cycle, time_segment
-
-        segments = []
-        for pieces in plan.segments:
-            parts = []
-            for p in pieces:
-                if p.path is None:
-                    seg = time_segment(self.scene, X_WB, p.q_start, p.q_end, torque=self.torque)
-                else:
-                    seg = self._time_smooth(X_WB, p.path)
-                if seg is None:
-                    return None
-                parts.append(seg)
-            segments.append(ChainSegment.of(parts))
-        try:
-            return sample_cycle(segments, [self.goals[k].id for k in plan.order], dwell=self.options.dwell,
-                                time_step=self.task.time_step, align_to_step=True)
-        except ValueError:
-            return None

@@ -1,6 +1,6 @@
 """Time-optimal, rest-to-rest timing of joint-space paths, and the sampled cycle trajectory.
 
-Three layers:
+Four layers:
 
 * :func:`straight_line_time` / :func:`straight_line_times`: the exact minimum time [s] of the straight
   joint segment q_a → q_b from rest to rest under per-joint velocity and acceleration limits (closed
@@ -12,10 +12,16 @@ Three layers:
   provably optimal and falls back to Toppra otherwise.
 * :func:`sample_cycle`: the closed tour through the goals, with a dwell at rest at each goal, sampled at
   the task's time step: the trajectory of a solution file and its cost J (cycle time) [s].
+* :func:`time_plan`: the timing policy of the solver's ``timing`` stage for a planned tour
+  (``drake_bpo.motion.MotionResult``): straight pieces by :func:`time_segment`, smooth ones by
+  :func:`time_smooth_path` (Toppra against slightly scaled limits until the samples respect the true
+  ones), then :func:`sample_cycle` with the dwells aligned to the time step.
 
 Frames and configurations: arm joint vectors q are J1..Jn of the robot [rad]; the base pose X_WB is the
-robot's base frame B in world W. Toppra works over the scene plant's whole position vector (virtual
-base joints + arm), with the base coordinates held constant (:meth:`Scene.full_q`).
+robot's base frame B in world W, bound once per evaluation in the placed scene that every function here
+takes (``drake_bpo.scene.PlacedScene``, ``scene.at(X_WB)``). Toppra works over the scene plant's whole
+position vector (virtual base joints + arm), with the base coordinates held constant
+(:meth:`PlacedScene.full_q`).
 
 Toppra accuracy and cost (Drake 1.58, 2-core machine, this robot; s = joint-space chord length):
 
@@ -37,17 +43,16 @@ import logging
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from pydrake.math import RigidTransform
     from pydrake.trajectories import Trajectory
 
     from drake_bpo.robot import Limits
-    from drake_bpo.scene import Scene
+    from drake_bpo.scene import PlacedScene
 
 #: Velocity [rad/s or m/s] and acceleration [rad/s² or m/s²] bound given to Toppra for the virtual base
 #: coordinates (they do not move along a path, so the bound never binds; Toppra wants finite numbers).
@@ -297,10 +302,6 @@ class ToppraSegment(TimedSegment):
         object.__setattr__(self, "_d1", self.path.MakeDerivative(1))
         object.__setattr__(self, "_d2", self.path.MakeDerivative(2))
 
-    @property
-    def num_gridpoints(self) -> int:
-        return int(self.s_knots.size)
-
     def path_parameter(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """s, ṡ [1/s], s̈ [1/s²] at times t [s] (clipped to [0, duration])."""
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
@@ -354,13 +355,14 @@ def arm_path(waypoints: np.ndarray) -> Trajectory:
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(s, W.T, periodic_end_condition=False)
 
 
-def _embed_path(scene: Scene, X_WB: RigidTransform | None, path: Trajectory) -> Trajectory:
+def _embed_path(placed: PlacedScene, path: Trajectory) -> Trajectory:
     """The arm path p(s) as a path over the scene plant's whole position vector, base coordinates
-    constant at X_WB. PiecewisePolynomial and BsplineTrajectory paths embed exactly."""
+    constant at the placed scene's base. PiecewisePolynomial and BsplineTrajectory paths embed exactly."""
     from pydrake.polynomial import Polynomial
     from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
-    base = scene.full_q(X_WB, np.zeros(scene.num_joints))
+    scene = placed.scene
+    base = placed.full_q(np.zeros(scene.num_joints))
     arm = np.asarray(scene.arm_q_index)
     if isinstance(path, PiecewisePolynomial):
         mats = []
@@ -419,18 +421,18 @@ def _refine_end(grid: np.ndarray, levels: int) -> np.ndarray:
     return np.concatenate([grid[:-1], extra, grid[-1:]])
 
 
-def time_path(scene: Scene, X_WB: RigidTransform | None, path: Trajectory | np.ndarray, *, torque: bool,
+def time_path(placed: PlacedScene, path: Trajectory | np.ndarray, *, torque: bool,
               gridpoints: int | np.ndarray | None = None, limits: Limits | None = None) -> TimedSegment | None:
     """Time-optimal rest-to-rest timing of an arm path by Drake's Toppra.
 
     Args:
-        scene: the scene (its plant, with the task's gravity, gives the dynamics).
-        X_WB: the base pose (base coordinates held constant along the path).
+        placed: the scene at the base pose (its plant, with the task's gravity, gives the dynamics;
+            the base coordinates are held constant along the path).
         path: p(s) over the arm joints (n rows) as a PiecewisePolynomial or BsplineTrajectory, or
             waypoints (k, n) [rad] (then :func:`arm_path`).
         torque: add joint-torque limits |τ| ≤ tau_max [N·m] on the arm joints, τ = M(q) v̇ + C(q, v) − g(q).
         gridpoints: see :func:`toppra_gridpoints`.
-        limits: arm limits; default ``scene.limits``.
+        limits: arm limits; default the scene's ``limits``.
 
     Returns:
         a :class:`ToppraSegment` (a zero-duration :class:`StraightSegment` for waypoints that never move),
@@ -440,6 +442,7 @@ def time_path(scene: Scene, X_WB: RigidTransform | None, path: Trajectory | np.n
         ValueError, TypeError: for a path of the wrong shape or type (a programming error, not a failed
             solve).
     """
+    scene = placed.scene
     limits = limits or scene.limits
     if isinstance(path, (np.ndarray, list, tuple)):
         W = np.atleast_2d(np.asarray(path, float))
@@ -454,7 +457,7 @@ def time_path(scene: Scene, X_WB: RigidTransform | None, path: Trajectory | np.n
         raise ValueError(f"path parameter interval [{path.start_time()}, {path.end_time()}] is empty")
     if not np.array_equal(scene.arm_q_index, scene.arm_v_index):
         raise ValueError("Toppra needs the arm's position and velocity indices to agree (q̇ = v)")
-    full = _embed_path(scene, X_WB, path)  # TypeError for unsupported path types
+    full = _embed_path(placed, path)  # TypeError for unsupported path types
     grid = toppra_gridpoints(path, gridpoints)
     q_start = np.asarray(path.value(path.start_time()), float).ravel()
     q_end = np.asarray(path.value(path.end_time()), float).ravel()
@@ -512,23 +515,24 @@ def _segment_from_toppra(path: Trajectory, grid: np.ndarray, s_traj: Any, q_star
 
 # ==== dynamics =========================================================================================
 
-def inverse_dynamics(scene: Scene, X_WB: RigidTransform | None, q: np.ndarray, dq: np.ndarray,
+def inverse_dynamics(placed: PlacedScene, q: np.ndarray, dq: np.ndarray,
                      ddq: np.ndarray) -> np.ndarray:
     """Arm joint torques τ = M(q) q̈ + C(q, q̇) q̇ − g(q) [N·m] needed along samples (m, n) of q [rad],
-    dq [rad/s], ddq [rad/s²] with the base fixed at X_WB, under the scene's gravity (the same model as
-    Toppra's torque constraint). Returns shape (m, n). Uses the scene's own context.
+    dq [rad/s], ddq [rad/s²] with the base fixed at the placed scene's base, under the scene's gravity
+    (the same model as Toppra's torque constraint). Returns shape (m, n). Uses the scene's own context.
 
     One recursive-Newton–Euler pass per sample (``CalcInverseDynamics`` with the force elements,
     gravity, as applied forces): ~14 µs, against ~25 µs for forming M, C and g separately."""
     from pydrake.multibody.tree import MultibodyForces
 
+    scene = placed.scene
     plant = scene.plant
     ctx = scene.plant_context()
     q, dq, ddq = (np.atleast_2d(np.asarray(x, float)) for x in (q, dq, ddq))
     arm_v = np.asarray(scene.arm_v_index)
     nq = plant.num_positions()
     x = np.zeros(nq + plant.num_velocities())
-    x[:nq] = scene.full_q(X_WB, np.zeros(scene.num_joints))
+    x[:nq] = placed.full_q(np.zeros(scene.num_joints))
     arm_x = np.asarray(scene.arm_q_index)
     vd = np.zeros(plant.num_velocities())
     forces = MultibodyForces(plant)
@@ -556,19 +560,19 @@ def torque_check_times(segment: TimedSegment, step: float = TORQUE_CHECK_STEP) -
     return np.unique(np.clip(np.concatenate([t, extra]), 0.0, T))
 
 
-def within_torque_limits(scene: Scene, X_WB: RigidTransform | None, segment: TimedSegment,
+def within_torque_limits(placed: PlacedScene, segment: TimedSegment,
                          limits: Limits | None = None, step: float = TORQUE_CHECK_STEP) -> bool:
     """True when |τ| ≤ tau_max [N·m] at every :func:`torque_check_times` sample of the segment."""
-    limits = limits or scene.limits
+    limits = limits or placed.scene.limits
     tau_max = np.asarray(limits.tau_max, float)
     if not np.any(np.isfinite(tau_max)):
         return True
     t = torque_check_times(segment, step)
-    tau = inverse_dynamics(scene, X_WB, *segment.sample(t))
+    tau = inverse_dynamics(placed, *segment.sample(t))
     return bool(np.all(np.abs(tau) <= tau_max[None, :]))
 
 
-def time_segment(scene: Scene, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, *, torque: bool,
+def time_segment(placed: PlacedScene, q_a: np.ndarray, q_b: np.ndarray, *, torque: bool,
                  gridpoints: int | np.ndarray | None = None, limits: Limits | None = None) -> TimedSegment | None:
     """Time-optimal rest-to-rest timing of the straight joint segment q_a → q_b [rad].
 
@@ -577,11 +581,11 @@ def time_segment(scene: Scene, X_WB: RigidTransform | None, q_a: np.ndarray, q_b
     stay within tau_max (checked every 10 ms and at the phase switches) it is returned as is. Otherwise
     Toppra times the straight path with torque limits (None if that fails).
     """
-    limits = limits or scene.limits
+    limits = limits or placed.scene.limits
     seg = time_straight(q_a, q_b, limits)
-    if not torque or seg.duration == 0.0 or within_torque_limits(scene, X_WB, seg, limits):
+    if not torque or seg.duration == 0.0 or within_torque_limits(placed, seg, limits):
         return seg
-    return time_path(scene, X_WB, np.vstack([q_a, q_b]), torque=True, gridpoints=gridpoints, limits=limits)
+    return time_path(placed, np.vstack([q_a, q_b]), torque=True, gridpoints=gridpoints, limits=limits)
 
 
 # ==== the cycle ========================================================================================
@@ -637,12 +641,6 @@ def _evaluate_pieces(pieces: Sequence[_Piece], t: np.ndarray) -> tuple[np.ndarra
         else:
             q[sel], dq[sel], ddq[sel] = piece.segment.sample(t[sel] - piece.start)
     return q, dq, ddq
-
-
-def cycle_times(segments: Sequence[TimedSegment], dwell: float = 0.1, start_dwell: float = 0.0) -> tuple[np.ndarray, float]:
-    """End-of-dwell time [s] per goal and the cycle duration J [s] = start_dwell + Σ durations + n·dwell."""
-    ends = start_dwell + np.cumsum([s.duration + dwell for s in segments])
-    return ends, (float(ends[-1]) if len(segments) else float(start_dwell))
 
 
 def sample_times(duration: float, time_step: float) -> np.ndarray:
@@ -714,3 +712,68 @@ def sample_cycle(segments: Sequence[TimedSegment], goal_ids: Sequence[str], dwel
     q, dq, ddq = _evaluate_pieces(pieces, t)
     goal2time = {str(g): float(e) for g, e in zip(goal_ids, ends)}
     return Cycle(t, q, dq, ddq, goal2time, duration, tuple(pieces))
+
+
+# ==== a planned tour ===================================================================================
+
+#: The factors by which :func:`time_smooth_path` scales the limits for Toppra, tried in turn.
+SMOOTH_LIMIT_SCALES = (0.995, 0.97, 0.9)
+#: Sample spacing [s] at which :func:`time_smooth_path` checks a timing against the true limits.
+SMOOTH_CHECK_STEP = 0.005
+
+
+def time_smooth_path(placed: PlacedScene, path: Trajectory, *, torque: bool,
+                     limits: Limits | None = None) -> TimedSegment | None:
+    """Toppra on a smooth (curved) arm path. Toppra enforces the limits at its gridpoints only, so
+    between them a curved path can exceed them slightly: time it against the limits scaled by each of
+    :data:`SMOOTH_LIMIT_SCALES` in turn and keep the first timing whose samples (every
+    :data:`SMOOTH_CHECK_STEP` s) respect the true velocity [rad/s] and acceleration [rad/s²] limits.
+    None when Toppra fails or no scale suffices."""
+    lim = limits or placed.scene.limits
+    for f in SMOOTH_LIMIT_SCALES:
+        scaled = replace(lim, v_max=f * lim.v_max, a_max=f * lim.a_max, tau_max=f * lim.tau_max)
+        seg = time_path(placed, path, torque=torque, limits=scaled)
+        if seg is None:
+            return None
+        _, dq, ddq = seg.sample(np.linspace(0.0, seg.duration, max(int(seg.duration / SMOOTH_CHECK_STEP), 2)))
+        if np.all(np.abs(dq) <= lim.v_max) and np.all(np.abs(ddq) <= lim.a_max):
+            return seg
+    return None
+
+
+def time_plan(placed: PlacedScene, plan: Any, goal_ids: Sequence[str], *, torque: bool,
+              dwell: float, time_step: float) -> Cycle | None:
+    """The timed, sampled cycle of a planned tour (a ``drake_bpo.motion.MotionResult``): each straight
+    piece by :func:`time_segment`, each smooth one by :func:`time_smooth_path`, the pieces of a segment
+    one after the other (at rest between them), then :func:`sample_cycle` with every dwell aligned to
+    the time step.
+
+    Args:
+        placed: the scene at the base pose (:meth:`drake_bpo.scene.Scene.at`).
+        plan: the tour: ``plan.order`` (goal indices in visiting order) and ``plan.segments`` (per
+            goal visited, the pieces that reach it: ``q_start``, ``q_end`` [rad], ``path`` None or a
+            trajectory).
+        goal_ids: the id of each goal, in task order (indexed by ``plan.order``).
+        torque: respect the joint-torque limits too.
+        dwell: rest [s] at each goal; time_step: the sample spacing [s].
+
+    Returns:
+        the :class:`Cycle`, or None when a piece cannot be timed or the segments do not form a tour.
+    """
+    segments = []
+    for pieces in plan.segments:
+        parts = []
+        for p in pieces:
+            if p.path is None:
+                seg = time_segment(placed, p.q_start, p.q_end, torque=torque)
+            else:
+                seg = time_smooth_path(placed, p.path, torque=torque)
+            if seg is None:
+                return None
+            parts.append(seg)
+        segments.append(ChainSegment.of(parts))
+    try:
+        return sample_cycle(segments, [goal_ids[k] for k in plan.order], dwell=dwell, time_step=time_step,
+                            align_to_step=True)
+    except ValueError:
+        return None

@@ -37,24 +37,27 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, RevoluteJoint
 
+from drake_bpo import cache
 from drake_bpo.errors import RobotError, UnsupportedError
+from drake_bpo.files import write_atomic
 from drake_bpo.robot import DRAKE_BPO_NS, LIMITS_UNITS, RobotInPlant, read_limits
 # Drake's parser warns about every ROS/Gazebo element it ignores (transmission interfaces, plugins):
 # those stay off stderr while parsing; parse errors still raise.
 from drake_bpo.timing import _quiet_drake
+
+# trimesh is imported inside the mesh conversion, which runs only for a mesh format Drake cannot read
 
 #: the number of actuated joints drake_bpo's IK handles
 AXES = 6
@@ -406,8 +409,6 @@ def readable_mesh(source: Path) -> Path:
         ValueError: trimesh cannot read the file or it holds no triangles."""
     if source.suffix.lower() in DRAKE_MESHES:
         return source
-    from drake_bpo import cache
-
     data = source.read_bytes()
     key = hashlib.sha256(CONVERT_VERSION.encode() + source.suffix.lower().encode() + b"\0" + data).hexdigest()[:32]
     folder = cache.cache_root() / "robot_meshes"
@@ -424,12 +425,7 @@ def readable_mesh(source: Path) -> Path:
         raise ValueError(f"cannot convert mesh {source}: {type(e).__name__}: {e}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"cannot convert mesh {source}: no triangles")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".obj")
-    os.close(fd)
-    mesh.export(tmp, file_type="obj")
-    os.replace(tmp, out)
-    return out
+    return write_atomic(out, mesh.export(file_type="obj"))
 
 
 def _read_overrides(limits: str | Path, names: list[str]) -> tuple[dict[str, dict[str, float]], str]:
@@ -490,8 +486,6 @@ def _resolve_limits(path: Path, root: ET.Element, plant: MultibodyPlant, chain, 
 def example_robots() -> Path | None:
     """``share/example-robot-data/robots`` of the installed example-robot-data wheel (PyPI, the optional
     ``[robots]`` dependency: UR3/5/10, Kinova, Panda, … URDF files with their meshes), or None."""
-    from importlib import metadata
-
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:

@@ -30,9 +30,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.multibody.tree import MultibodyForces
 
 from drake_bpo.errors import DrakeBpoError
-from drake_bpo.scene import DEFAULT_MARGIN
+from drake_bpo.robot import robot_spec
+from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
 from drake_bpo.solution import Solution
 from drake_bpo.task import Task
 
@@ -89,9 +91,6 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
             another robot (another URDF file's content, TCP frame or limits file, or a modular robot
             for a URDF one and back) is invalid.
     """
-    from drake_bpo.robot import robot_spec
-    from drake_bpo.scene import Scene, SceneOptions
-
     if not (math.isfinite(margin) and margin >= 0):
         raise ValueError(f"validate: margin must be a distance >= 0 [m], but got {margin!r}")
 
@@ -223,8 +222,6 @@ def _check_goals(rep, task, scene, solution, t, q, dq) -> None:
 
 def _check_torque(rep, scene, t, q, dq, ddq) -> None:
     """Inverse dynamics torque (M ddq + C dq - tau_g) on every sample within the actuator limits."""
-    from pydrake.multibody.tree import MultibodyForces
-
     plant = scene.plant
     pc = scene.plant_context()
     forces = MultibodyForces(plant)

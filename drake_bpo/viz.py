@@ -21,13 +21,14 @@ Nothing of Drake is imported until a viewer is made.
 
 from __future__ import annotations
 
-import time
+import json
+import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drake_bpo.errors import DrakeBpoError, InputError, SolutionError
+from drake_bpo.errors import DrakeBpoError, InputError, RobotError, SolutionError
 
 if TYPE_CHECKING:  # pragma: no cover
     from pydrake.geometry import Meshcat
@@ -88,8 +89,6 @@ def new_meshcat(port: int | None = None, *, quiet: bool = False) -> Meshcat:
     Raises:
         DrakeBpoError: when Meshcat cannot serve on the port.
     """
-    import logging
-
     from pydrake.geometry import Meshcat, MeshcatParams
 
     if port is not None and port != 0 and not 1024 <= port <= 65535:
@@ -319,7 +318,6 @@ class Viewer:
     def _robot_of(self, solution: Solution, file: str | Path = "<solution>") -> RobotDescription:
         """The robot a solution was made for: the viewer's URDF robot when it is the solution's (else
         RobotError), or the solution's module order."""
-        from drake_bpo.errors import RobotError
         from drake_bpo.robot import RobotSpec, robot_spec
 
         if solution.robot is not None or not isinstance(self._spec, RobotSpec):
@@ -501,11 +499,6 @@ def _solution(solution: Solution | str | Path) -> Solution:
     return solution if isinstance(solution, Solution) else load_solution(solution)
 
 
-def show_task(task: Task | str | Path, **kwargs: Any) -> Viewer:
-    """A :class:`Viewer` of a task (or task file); ``kwargs`` go to Viewer."""
-    return Viewer(_task(task), **kwargs)
-
-
 def show_base(task: Task | str | Path, X_WB: Any, q: np.ndarray | None = None, **kwargs: Any) -> Viewer:
     """A :class:`Viewer` of a task with the robot at base pose X_WB (see :func:`as_pose`) and arm q [rad]."""
     viewer = Viewer(_task(task), **kwargs)
@@ -540,48 +533,11 @@ def write_html(task: Task | str | Path, solution: Solution | str | Path | None, 
 
 
 # ---- the command line -----------------------------------------------------------------------------------
-def view_cli(args: Any) -> int:
-    """``drake-bpo view``: see ``drake-bpo view --help``."""
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-
-    from drake_bpo.optimizers.run import robot_of
-
-    task = load_task(args.task)
-    robot = robot_of(args)
-    solution = load_solution(args.solution) if args.solution is not None else None
-    if solution is not None:
-        check_solution(task, solution, args.solution)
-    X_WB = as_pose(args.base) if args.base is not None else None
-    if X_WB is not None and not task.base.contains(X_WB):
-        print("note: this base pose is outside the task's basePlacement")
-    if args.html is not None:
-        path = write_html(task, solution, args.html, X_WB, port=args.port if args.port is not None else 0, spec=robot)
-        print(f"wrote {path}")
-        return 0
-    viewer = Viewer(task, meshcat=new_meshcat(args.port), spec=robot)
-    print(f"Meshcat: {viewer.url}")
-    if X_WB is not None:
-        viewer.show_base(X_WB)
-    elif solution is not None:
-        viewer.show_solution(solution, file=args.solution)
-        print(f"playing the solution: cycle time {solution.cost:.2f} s")
-    if args.no_wait:
-        return 0
-    print("serving; press Ctrl-C to stop", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        print()
-    return 0
 
 
 def write_bench_views(out_dir: str | Path) -> list[Path]:
     """One static HTML page per successful run of a results folder (``drake-bpo bench --html``):
     ``runs/<run_id>/view.html`` beside the run's ``solution.json``. Returns the pages written."""
-    import json
-
     pages = []
     for result in sorted(Path(out_dir).glob("runs/*/result.json")):
         solution = result.parent / "solution.json"

@@ -80,7 +80,7 @@ def table(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from drake_bpo.optimizers.run import say
+    from drake_bpo.console import say
     from drake_bpo.study.runner import RunSpec, load_runs, run_grid
     from drake_bpo.urdf_robot import load_robot
 

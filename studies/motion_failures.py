@@ -174,7 +174,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from pydrake.math import RigidTransform
 
-    from drake_bpo.motion import MotionOptions
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
     from drake_bpo.validate import validate

@@ -36,7 +36,7 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
     """One run until the first success (or ``limit_s`` CPU seconds), in this process."""
     import time
 
-    from drake_bpo.optimizers.base import Budget, make_optimizer, optimizer_names
+    from drake_bpo.optimizers.base import Budget, Evaluation, make_optimizer, optimizer_names
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.space import make_space
     from drake_bpo.study.runner import default_failure_cost, task_set_of_file
@@ -48,7 +48,7 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
     solver = TaskSolver(task, options=SolverOptions(failure_cost=default_failure_cost(task_set_of_file(Path(task_path))),
                                                     goal_order="file"))
     space = make_space(space_name, task)
-    opt = make_optimizer(optimizer, space, seed=seed, solver=solver)
+    opt = make_optimizer(optimizer, space, seed, solver.kinematics)
     row = {"task": Path(task_path).stem, "optimizer": optimizer, "space": space_name, "seed": seed,
            "scene": budget.used(), "ask": 0.0, "evals": 0, "failed": 0.0, "first": float("nan")}
     while not budget.exhausted():
@@ -56,7 +56,7 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
         params = space.clip(opt.ask())
         row["ask"] += time.process_time() - t0
         result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
-        opt.tell(params, result.cost)
+        opt.tell(params, Evaluation(result.cost, result.success, result.cpu_time))
         row["evals"] += 1
         if result.success:
             row["first"] = budget.used()

@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.ik import POSTURE_FLIPS, angular_distance, wrist_kind
+from drake_bpo.ik import POSTURE_FLIPS, Verdict, angular_distance, wrist_kind
 from drake_bpo.robot import one_turn
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
@@ -31,7 +31,7 @@ def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible):
         assert r.solutions and r.attempts >= 1 and r.postures >= len(r.solutions)
         for k, q in enumerate(r.solutions):
             assert goal.contains(solver.scene.tcp_pose(X_WB, q))
-            assert ik.accepts(i, X_WB, q) and ik.check(X_WB, q)[0] == ""
+            assert ik.accepts(i, X_WB, q) and ik.check(X_WB, q)[0] is Verdict.OK
             assert np.all(np.abs(q) <= np.pi + 1e-9)  # wrapped near 0 (the limits are ±2π)
             assert all(angular_distance(q, p) >= ik.options.distinct for p in r.solutions[:k])
 

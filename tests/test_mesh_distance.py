@@ -11,7 +11,6 @@ below, not assumed). All real: Drake scenes, CoACD, python-fcl, the validator.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

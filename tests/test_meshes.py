@@ -183,7 +183,7 @@ def test_the_way_in_is_open(machine):
 def test_drake_sees_the_opening_free(machine):
     """End to end in Drake: the pieces welded at the obstacle's pose; a 5 cm sphere at each goal is
     collision-free, and one at a point inside the machine's material does collide."""
-    from pydrake.geometry import Convex, ProximityProperties, Sphere
+    from pydrake.geometry import Convex, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
     from pydrake.multibody.tree import SpatialInertia, UnitInertia

@@ -11,9 +11,10 @@ import pytest
 from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.motion import Piece, TourGraph, _reverse_piece, best_cycle, cyclic_orders, held_karp_order
+from drake_bpo.motion import (Edge, MotionPlanner, Piece, StraightSearch, TourGraph, ViaSearch, _reverse_piece,
+                              best_cycle, cyclic_orders, held_karp_order)
 from drake_bpo.robot import robot_spec
-from drake_bpo.solver import TaskSolver
+from drake_bpo.solver import TaskSolver, pose_rng
 from drake_bpo.task import load_task
 from drake_bpo.timing import straight_line_time
 from drake_bpo.validate import validate
@@ -57,12 +58,47 @@ def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example
     q = sols[0][0]
     X_WT = scene.tcp_pose(X_WB, q)
     offset = -0.1 * X_WT.rotation().matrix()[:, 2]  # 10 cm back along the tool axis
-    r = planner.retract(X_WB, q, offset)
+    r = planner.retract(scene.at(X_WB), q, offset)
     X_WR = scene.tcp_pose(X_WB, r)
     assert np.linalg.norm(X_WR.translation() - (X_WT.translation() + offset)) < 2e-3
     assert (X_WT.rotation().inverse() @ X_WR.rotation()).ToAngleAxis().angle() < 0.01
-    for c in planner.retracts(X_WB, q):
+    for c in planner.retracts(scene.at(X_WB), q):
         assert scene.collision_free(X_WB, c)
+
+
+def test_the_strategies_run_in_order_and_one_runs_alone(example):
+    """The default strategies in their order; each strategy runs alone on a fresh planning state: the
+    straight search gives a tour of free straight edges where one exists (and a planner holding only
+    it gives the cascade's tour there), the via search alone a tour of free or repaired edges where
+    the straight search finds none; the first two strategies give the cascade's tour it found there."""
+    task, solver = example
+    assert [s.name for s in solver.motion.strategies] == ["straight", "vias", "shifted", "kto", "rescue"]
+    straight_only = MotionPlanner(solver.scene, solver.options.motion, strategies=(StraightSearch(),))
+
+    X_WB, sols = feasible_ik(solver, np.random.default_rng(0))  # an all-straight tour exists here
+    placed = solver.scene.at(X_WB)
+    state = straight_only.start(placed, sols, pose_rng(X_WB))
+    tour = StraightSearch().run(state)
+    assert tour is not None
+    assert all(state.book.record(*e).state is Edge.FREE for e in tour.edges())
+    r, full = straight_only.plan(placed, sols, pose_rng(X_WB)), solver.motion.plan(placed, sols, pose_rng(X_WB))
+    assert r.success and r.strategy == full.strategy == "straight" and r.repairs == {"straight": len(sols)}
+    assert r.order == full.order == list(tour.order) and r.lower_bound == full.lower_bound == tour.cost
+
+    X_WB, sols = feasible_ik(solver, np.random.default_rng(2))  # here the cascade needs a via
+    placed = solver.scene.at(X_WB)
+    assert StraightSearch().run(straight_only.start(placed, sols, pose_rng(X_WB))) is None
+    assert straight_only.plan(placed, sols, pose_rng(X_WB)).reason == "no collision-free motion found"
+    state = straight_only.start(placed, sols, pose_rng(X_WB))
+    tour = ViaSearch(repairs=12).run(state)
+    assert tour is not None
+    states = [state.book.record(*e).state for e in tour.edges()]
+    assert set(states) <= {Edge.FREE, Edge.VIA} and Edge.VIA in states
+    full = solver.motion.plan(placed, sols, pose_rng(X_WB))
+    assert full.strategy == "vias"
+    two = MotionPlanner(solver.scene, solver.options.motion, strategies=solver.motion.strategies[:2])
+    r = two.plan(placed, sols, pose_rng(X_WB))
+    assert (r.strategy, r.order, r.lower_bound, r.repairs) == (full.strategy, full.order, full.lower_bound, full.repairs)
 
 
 def _brute_cycle(mats):

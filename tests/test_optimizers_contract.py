@@ -1,6 +1,7 @@
-"""The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of a
-real task, with a cheap analytic objective standing in for the task solver (optimizers that need the
-solver itself are left to the real-scene tests); then what is specific to the GA, BO, TPE and CMA-ES."""
+"""The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of the
+bundled example task, with a cheap analytic objective standing in for the task solver (SGD gets the
+task's real kinematics, ``drake_bpo.kinematics``, and nothing more: a test fails if any optimizer uses
+anything beyond the documented interface); then what is specific to the GA, BO, TPE and CMA-ES."""
 
 from __future__ import annotations
 
@@ -11,13 +12,15 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.optimizers.base import TRACE_COLUMNS, Budget, make_optimizer, optimizer_class, optimizer_names, run
+from drake_bpo.optimizers.base import (TRACE_COLUMNS, Budget, Evaluation, make_optimizer, optimizer_class,
+                                      optimizer_names, run)
 from drake_bpo.space import Space, make_space
-from tests.conftest import SIMPLE, needs_bpo24
+from drake_bpo.generate import example_task_path
+from drake_bpo.kinematics import Kinematics
 
-TASK_FILE = SIMPLE / "0.json"
+TASK_FILE = example_task_path("simple_0")
 NAMES = optimizer_names()
-CHEAP = [n for n in NAMES if not optimizer_class(n).needs_solver]
+CHEAP = NAMES  # every optimizer runs on the stand-in (SGD with the task's kinematics)
 SPACES = ("xyz", "xyz_rotvec")
 
 OPTIMUM = np.array([0.35, -0.45, 0.25])  # the stand-in's hidden best base position [m]
@@ -51,10 +54,27 @@ class CheapObjective:
         return self.evaluate(space.to_pose(params)).cost
 
 
+_KINEMATICS: list = []
+
+
+def kinematics():
+    """The bundled task's kinematics (``TaskSolver.kinematics``), built once."""
+    if not _KINEMATICS:
+        from drake_bpo.solver import TaskSolver
+        from drake_bpo.task import load_task
+
+        _KINEMATICS.append(TaskSolver(load_task(TASK_FILE)).kinematics)
+    return _KINEMATICS[0]
+
+
+def make(name: str, space: Space, seed: int, **params):
+    """make_optimizer with the kinematics an optimizer needs (the others get none)."""
+    kin = kinematics() if optimizer_class(name).needs_kinematics else None
+    return make_optimizer(name, space, seed, kin, **params)
+
+
 @pytest.fixture(scope="module")
 def spaces() -> dict[str, Space]:
-    if not TASK_FILE.is_file():
-        pytest.skip(f"{TASK_FILE} is not available")
     from drake_bpo.task import load_task
 
     task = load_task(TASK_FILE)
@@ -62,8 +82,12 @@ def spaces() -> dict[str, Space]:
 
 
 def close(opt) -> None:
-    if hasattr(opt, "close"):
-        opt.close()
+    opt.close()
+
+
+def told(cost: float) -> Evaluation:
+    """What the run loop would tell for a stand-in cost [s]: a failure at the failure cost."""
+    return Evaluation(float(cost), cost < FAILURE_COST)
 
 
 def record_asks(opt) -> list[np.ndarray]:
@@ -87,7 +111,7 @@ def run_once(name: str, space: Space, seed: int, max_evals: int, **params):
     """run() on the cheap objective (cached per arguments): (raw asked vectors, RunResult)."""
     key = (name, space.name, seed, max_evals, tuple(sorted(params.items())))
     if key not in _RUNS:
-        opt = make_optimizer(name, space, seed, **params)
+        opt = make(name, space, seed, **params)
         asked = record_asks(opt)
         res = run(opt, CheapObjective(), Budget(600.0), max_evals=max_evals)
         close(opt)
@@ -100,7 +124,6 @@ def sequence(res) -> np.ndarray:
 
 
 # ---- the contract, for every optimizer ------------------------------------------------------------------
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 @pytest.mark.parametrize("name", CHEAP)
 def test_asks_are_inside_the_bounds(name, space_name, spaces):
@@ -113,13 +136,12 @@ def test_asks_are_inside_the_bounds(name, space_name, spaces):
         assert np.all(x >= space.lower) and np.all(x <= space.upper), x
 
 
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 @pytest.mark.parametrize("name", CHEAP)
 def test_same_seed_same_candidates(name, space_name, spaces):
     space = spaces[space_name]
     _, a = run_once(name, space, 1, 40)
-    opt = make_optimizer(name, space, 1)
+    opt = make(name, space, 1)
     b = run(opt, CheapObjective(), Budget(600.0), max_evals=40)
     close(opt)
     assert len(a.trace) == len(b.trace) == (1 if name == "dummy" else 40)
@@ -131,12 +153,11 @@ def test_same_seed_same_candidates(name, space_name, spaces):
         assert len(c.trace) == 40 and not np.array_equal(sequence(a), sequence(c))
 
 
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 @pytest.mark.parametrize("name", CHEAP)
 def test_anytime_stops_on_budget_with_the_best_so_far(name, space_name, spaces):
     space = spaces[space_name]
-    opt = make_optimizer(name, space, 3)
+    opt = make(name, space, 3)
     seen: list[dict] = []
     budget = Budget(0.3)
     res = run(opt, CheapObjective(), budget, on_eval=seen.append)
@@ -156,9 +177,8 @@ def test_anytime_stops_on_budget_with_the_best_so_far(name, space_name, spaces):
         assert row["success"] == (row["cost"] < FAILURE_COST)
 
 
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
-@pytest.mark.parametrize("name", [n for n in CHEAP if n != "dummy"])
+@pytest.mark.parametrize("name", [n for n in CHEAP if n not in ("dummy", "sgd")])  # SGD seeks the goals, not the stand-in
 def test_finds_a_success(name, space_name, spaces):
     # a uniform sample succeeds with p = 6.5 %: random search fails 150 times with p ~ 4e-5
     space = spaces[space_name]
@@ -213,7 +233,7 @@ def drive(opt, space: Space, objective=None) -> list[np.ndarray]:
     while not opt.done:
         x = opt.ask()
         asked.append(x)
-        opt.tell(x, objective.cost(space, x))
+        opt.tell(x, told(objective.cost(space, x)))
         assert len(asked) < 100_000
     return asked
 
@@ -246,7 +266,7 @@ def test_ga_initial_population_is_uniform_in_the_bounds():
     for _ in range(50):
         x = opt.ask()
         first.append(x)
-        opt.tell(x, 20.0)
+        opt.tell(x, told(20.0))
     opt.close()
     first = np.array(first)
     assert np.array_equal(first, opt.ga.initial_population.astype(float))
@@ -315,7 +335,7 @@ def test_ga_close_ends_the_thread():
     before = threading.active_count()
     opt = make_optimizer("ga", space, 11)
     x = opt.ask()
-    opt.tell(x, 20.0)
+    opt.tell(x, told(20.0))
     opt.ask()
     assert threading.active_count() == before + 1
     opt.close()
@@ -335,12 +355,12 @@ def test_ga_tell_must_report_the_asked_vector():
     space = box(1.0)
     opt = make_optimizer("ga", space, 12)
     with pytest.raises(ValueError, match="without"):
-        opt.tell(np.zeros(3), 20.0)
+        opt.tell(np.zeros(3), told(20.0))
     x = opt.ask()
     assert np.array_equal(opt.ask(), x)  # the same request until told
     with pytest.raises(ValueError, match="asked vector"):
-        opt.tell(x + 0.001, 20.0)
-    opt.tell(x, 20.0)
+        opt.tell(x + 0.001, told(20.0))
+    opt.tell(x, told(20.0))
     opt.close()
 
 
@@ -356,7 +376,6 @@ class _Quadratic:
 
 
 # ---- BO ---------------------------------------------------------------------------------------------------
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 def test_bo_starts_with_the_hammersley_points(space_name, spaces):
     from skopt.sampler import Hammersly
@@ -368,7 +387,6 @@ def test_bo_starts_with_the_hammersley_points(space_name, spaces):
     assert np.allclose(np.array(asked[:31]), expected, rtol=0, atol=1e-12)
 
 
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 def test_bo_exploits_after_the_initial_points(space_name, spaces):
     space = spaces[space_name]
@@ -386,7 +404,7 @@ def test_bo_fixed_coordinates_stay_fixed():
     for _ in range(5):
         x = opt.ask()
         assert x[1] == 0.5
-        opt.tell(x, CheapObjective().cost(space, x))
+        opt.tell(x, told(CheapObjective().cost(space, x)))
     point = Space("xyz", np.ones(3), np.ones(3), RigidTransform())
     opt = make_optimizer("bo", point, 0)
     res = run(opt, CheapObjective(), Budget(10.0))
@@ -399,7 +417,7 @@ def test_bo_batch_strategy_fits_once_per_batch():
     models = []
     for _ in range(7):
         x = opt.ask()
-        opt.tell(x, CheapObjective().cost(space, x))
+        opt.tell(x, told(CheapObjective().cost(space, x)))
         models.append(id(opt.opt.models[-1]) if opt.opt.models else None)
     assert len(opt.opt.Xi) == 7
     # batches of 2: no model before the 3 initial points are told; then one fit per completed batch
@@ -408,7 +426,6 @@ def test_bo_batch_strategy_fits_once_per_batch():
 
 
 # ---- TPE --------------------------------------------------------------------------------------------------
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 def test_tpe_starts_with_optunas_random_sampling(space_name, spaces):
     import optuna
@@ -431,7 +448,6 @@ def test_tpe_starts_with_optunas_random_sampling(space_name, spaces):
     assert not np.allclose(asked[10], expected[10])
 
 
-@needs_bpo24
 @pytest.mark.parametrize("space_name", SPACES)
 def test_tpe_concentrates_after_the_startup_trials(space_name, spaces):
     # pooled over 8 seeds: a single run may find no success among its 10 random startup trials (p ~ 0.5),
@@ -489,7 +505,7 @@ def drive_n(opt, space: Space, n: int, objective=None, each=None) -> list[np.nda
             each(opt)
         x = opt.ask()
         asked.append(x)
-        opt.tell(x, objective.cost(space, x))
+        opt.tell(x, told(objective.cost(space, x)))
     return asked
 
 
@@ -503,7 +519,7 @@ def test_cmaes_tells_whole_generations():
     x = opt.ask()
     assert np.array_equal(opt.ask(), x)  # the same member until it is told
     with pytest.raises(ValueError, match="asked vector"):
-        opt.tell(x + 0.001, 20.0)
+        opt.tell(x + 0.001, told(20.0))
 
 
 def test_cmaes_restarts_with_a_doubled_population_after_converging():
@@ -563,7 +579,7 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
     import yaml
 
     from drake_bpo.errors import InputError
-    from drake_bpo.optimizers.run import load_params
+    from drake_bpo.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump({key: value}))
@@ -573,8 +589,95 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
 
 
 def test_a_good_params_file_passes_its_values_through(tmp_path):
-    from drake_bpo.optimizers.run import load_params
+    from drake_bpo.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text("lr: 0.1\nextra_postures: 1\nscreen_collisions: false\n")
     assert load_params(path, "sgd") == {"lr": 0.1, "extra_postures": 1, "screen_collisions": False}
+
+
+# ---- the seam: nothing but ask/tell, the evaluator's evaluate and the documented kinematics ----------------
+class StrictKinematics:
+    """The real kinematics, refusing (and recording) any member outside ``Kinematics.INTERFACE``."""
+
+    def __init__(self, inner):
+        self._inner = inner
+        self.used: set[str] = set()
+
+    def __getattr__(self, name: str):
+        self.used.add(name)
+        if name not in Kinematics.INTERFACE:
+            raise AttributeError(f"an optimizer used kinematics.{name}, which is not in Kinematics.INTERFACE")
+        return getattr(self._inner, name)
+
+
+class StrictEvaluator:
+    """The stand-in objective with nothing but ``evaluate``."""
+
+    __slots__ = ("_objective",)
+
+    def __init__(self):
+        self._objective = CheapObjective()
+
+    def evaluate(self, X_WB, deadline=None):
+        return self._objective.evaluate(X_WB, deadline)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_optimizers_use_nothing_beyond_the_documented_interface(name, spaces):
+    space = spaces["xyz_rotvec"]
+    strict = StrictKinematics(kinematics())
+    opt = make_optimizer(name, space, 2, strict)  # every optimizer gets it here: only SGD may use it
+    res = run(opt, StrictEvaluator(), Budget(600.0), max_evals=6)
+    opt.close()
+    assert len(res.trace) == (1 if name == "dummy" else 6)
+    if optimizer_class(name).needs_kinematics:
+        assert strict.used and strict.used <= Kinematics.INTERFACE
+    else:
+        assert not strict.used, f"{name} used the kinematics ({sorted(strict.used)}) without needs_kinematics"
+
+
+def test_an_optimizer_that_needs_kinematics_refuses_to_start_without():
+    space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
+    with pytest.raises(ValueError, match="kinematics"):
+        make_optimizer("sgd", space, 0)
+
+
+def test_tell_takes_an_evaluation():
+    space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
+    opt = make_optimizer("random", space, 0)
+    x = opt.ask()
+    with pytest.raises(TypeError, match="Evaluation"):
+        opt.tell(x, 8.0)
+    with pytest.raises(ValueError, match="finite"):
+        opt.tell(x, Evaluation(math.inf, False))
+
+
+def test_bo_cost_aware_acquisition_models_the_told_cpu_seconds():
+    space = Space("xyz", -np.ones(3), np.ones(3), RigidTransform())
+    opt = make_optimizer("bo", space, 0, acq_func="EIps", n_initial_points=2)
+    for seconds in (0.5, 2.0):
+        x = opt.ask()
+        opt.tell(x, Evaluation(9.0, True, seconds))
+    # skopt keeps the objective and the log of the time of each point
+    assert np.allclose([y[1] for y in opt.opt.yi], np.log([0.5, 2.0]))
+
+
+# ---- the schema: one declaration for validation, YAML files, tuning and the README's table ----------------
+def test_defaults_come_from_the_schema_and_pass_it():
+    from drake_bpo.optimizers.schema import check_params
+
+    for name in NAMES:
+        cls = optimizer_class(name)
+        assert cls.defaults == {p.name: p.default for p in cls.schema}
+        assert check_params(name, cls.schema, {}) == cls.defaults
+
+
+def test_readme_hyperparameter_table_is_the_schemas():
+    from pathlib import Path
+
+    from drake_bpo.optimizers.schema import markdown_table
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = markdown_table(optimizer_class(n) for n in NAMES)
+    assert table in readme, "README's hyperparameter table differs from the schemas: paste markdown_table()'s output"

@@ -196,7 +196,7 @@ def test_the_robust_score_is_the_cycle_time_plus_the_failed_share_of_the_penalty
 
 
 def test_sgd_runs_with_the_robust_objective_and_sees_its_score(task):
-    from drake_bpo.optimizers.run import solve_task
+    from drake_bpo.task_run import solve_task
 
     result, solver = solve_task(task, "sgd", "xyz", 4.0, 1, objective=RobustSettings(probes=2), quiet=True)
     assert isinstance(solver, TaskSolver) and result.trace

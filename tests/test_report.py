@@ -12,6 +12,7 @@ import pytest
 from scipy import stats as sps
 
 from drake_bpo.errors import InputError
+from drake_bpo.cli.report import report_cli
 from drake_bpo.study import report
 from tests.conftest import BPO24
 
@@ -270,10 +271,10 @@ def test_tpe_and_cmaes_appear_beside_the_studys_optimizers(tmp_path):
 
 def test_report_cli_prints_paths_and_table(results, tmp_path, capsys):
     args = argparse.Namespace(results=results, out=tmp_path / "cli", paper=None, bootstrap=100, seed=1)
-    assert report.report_cli(args) == 0
+    assert report_cli(args) == 0
     out = capsys.readouterr().out
     assert str(tmp_path / "cli" / "report.md") in out
     assert "Mean best cycle time" in out and "| simple | xyz |" in out
     args = argparse.Namespace(results=tmp_path / "missing", out=tmp_path / "cli2", paper=None, bootstrap=100, seed=1)
     with pytest.raises(InputError, match="missing"):
-        report.report_cli(args)
+        report_cli(args)

@@ -234,7 +234,7 @@ def test_timeout(tmp_path, plugins):
 
 
 def test_bench_cli_exit_status_on_error(tmp_path, capsys):
-    from drake_bpo.study.runner import bench_cli
+    from drake_bpo.cli.bench import bench_cli
 
     broken = tmp_path / "broken.json"
     broken.write_text("not json")

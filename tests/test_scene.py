@@ -39,6 +39,31 @@ def test_the_base_pose_moves_the_robot_without_rebuilding():
     assert not scene.collision_free(RigidTransform([0.2, 0, 0]), np.zeros(6))
 
 
+def test_a_placed_scene_answers_as_the_scene_at_its_base():
+    """scene.at(X_WB) binds the base once; its queries on arm configurations give what the scene's
+    queries at X_WB give (the box is 0.07 m from the pedestal there), and a placed scene passes
+    through ``at`` unchanged."""
+    scene = scene_with_box((0.30, 0.0, 0.05))
+    X_WB = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [0.1, 0.0, 0.0])
+    placed = scene.at(X_WB)
+    assert scene.at(placed) is placed and placed.X_WB is X_WB
+    rng = np.random.default_rng(0)
+    lim = scene.limits
+    qs = [np.zeros(6)] + [rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi))
+                          for _ in range(5)]
+    for qa, qb in zip(qs, qs[1:]):
+        np.testing.assert_array_equal(placed.full_q(qa), scene.full_q(X_WB, qa))
+        assert placed.collision_free(qa) == scene.collision_free(X_WB, qa)
+        assert placed.edge_free(qa, qb) == scene.edge_free(X_WB, qa, qb)
+        assert placed.edge_free(qa, qb, coarse=True) == scene.edge_free(X_WB, qa, qb, coarse=True)
+        assert placed.min_distance(qa, influence=0.5) == scene.min_distance(X_WB, qa, influence=0.5)
+        np.testing.assert_array_equal(placed.tcp_pose(qa).GetAsMatrix4(), scene.tcp_pose(X_WB, qa).GetAsMatrix4())
+        np.testing.assert_array_equal(placed.gravity_torque(qa), scene.gravity_torque(X_WB, qa))
+    np.testing.assert_array_equal(placed.base_coordinates, scene.base_coordinates(X_WB))
+    assert scene.at(RigidTransform([0.1, 0, 0])).min_distance(np.zeros(6), influence=0.5, which="env") == \
+        pytest.approx(0.07, abs=1e-6)
+
+
 def test_tcp_pose_composes_base_pose_and_forward_kinematics():
     scene = scene_with_box((3.0, 0.0, 0.0))
     robot = Robot()

@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_bpo.generate import example_task_path
 from drake_bpo.optimizers import Budget, make_optimizer, run
-from drake_bpo.optimizers.sgd import AdamSGD, delta_and_gradient, pose_distance
+from drake_bpo.optimizers.sgd import delta_and_gradient, pose_distance
 from drake_bpo.solver import TaskSolver
 from drake_bpo.space import make_space
 from drake_bpo.task import load_task
@@ -44,7 +44,7 @@ def test_pose_distance_weighs_5mm_like_1p8_degrees():
 
 
 def test_ik_steps_reach_a_reachable_goal(solver):
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=0, solver=solver)
+    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=0, kinematics=solver.kinematics)
     q_goal = np.array([0.3, 0.6, -0.9, 0.4, 0.8, -0.2])
     X_WB = RigidTransform([0.1, -0.2, 0.0])
     goal = solver.goals[0]
@@ -58,7 +58,7 @@ def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
     from drake_bpo.validate import validate
 
     def candidates(seed):
-        opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=seed, solver=solver)
+        opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=seed, kinematics=solver.kinematics)
         return run(opt, solver, Budget(60.0), max_evals=6)
 
     a, b = candidates(7), candidates(7)
@@ -71,7 +71,7 @@ def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
 def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
     """Clipped DLS steps converge from most random starts where the goals are reachable (full steps
     with a stall rule converged for 38% on the tuning tasks; clipped ones for 96%)."""
-    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=3, solver=solver)
+    opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=3, kinematics=solver.kinematics)
     rng = np.random.default_rng(3)
     X_WB, _ = first_pose(solver, rng, ik_feasible, tries=300, what="IK-feasible")
     lim = solver.scene.limits
@@ -82,7 +82,7 @@ def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
 
 def test_the_cost_of_an_sgd_candidate_does_not_depend_on_who_proposed_it(solver):
     """SGD hands the solver nothing: its candidate costs what a fresh solver computes there."""
-    opt = make_optimizer("sgd", make_space("xyz_rotvec", solver.task), seed=5, solver=solver)
+    opt = make_optimizer("sgd", make_space("xyz_rotvec", solver.task), seed=5, kinematics=solver.kinematics)
     X_WB = opt.space.to_pose(opt.ask())
     assert opt.converged >= 1
     r = solver.evaluate(X_WB)

@@ -132,7 +132,7 @@ def test_toppra_on_straight_path_matches_analytic(scene, X_WB, v_scale):
     Qa, Qb = _pairs(2, 2)
     for qa, qb in zip(Qa, Qb):
         exact = tm.time_straight(qa, qb, lim).duration
-        seg = tm.time_path(scene, X_WB, np.vstack([qa, qb]), torque=False, limits=lim)
+        seg = tm.time_path(scene.at(X_WB), np.vstack([qa, qb]), torque=False, limits=lim)
         assert isinstance(seg, tm.ToppraSegment)
         assert seg.duration == pytest.approx(exact, rel=1e-3)
         assert seg.duration >= exact * (1 - 1e-9)  # never faster than the optimum
@@ -148,7 +148,7 @@ def test_toppra_accepts_piecewise_polynomial_and_bspline(scene, X_WB):
     ctrl = [(qa + (qb - qa) * k / 3).reshape(-1, 1) for k in range(4)]  # collinear: a straight line
     bspline = BsplineTrajectory(BsplineBasis(4, 4, KnotVectorType.kClampedUniform, 0.0, 1.0), ctrl)
     for path in (line, bspline):
-        seg = tm.time_path(scene, X_WB, path, torque=False)
+        seg = tm.time_path(scene.at(X_WB), path, torque=False)
         assert seg is not None
         assert seg.duration == pytest.approx(exact, rel=2e-3)
         q, dq, _ = seg.sample(np.array([0.0, seg.duration]))
@@ -158,7 +158,7 @@ def test_toppra_accepts_piecewise_polynomial_and_bspline(scene, X_WB):
 def test_toppra_curved_path_respects_limits_and_ends_at_rest(scene, X_WB):
     lim = scene.limits
     W = np.array([[0.0, -0.5, 0.5, 0.0, 0.3, 0.0], [1.2, 0.3, -0.4, 0.8, -0.5, 1.0], [0.4, 0.9, 0.6, -0.6, 0.2, 2.0]])
-    seg = tm.time_path(scene, X_WB, W, torque=False)
+    seg = tm.time_path(scene.at(X_WB), W, torque=False)
     assert isinstance(seg, tm.ToppraSegment)
     t = np.linspace(0.0, seg.duration, 20001)
     q, dq, ddq = seg.sample(t)
@@ -179,21 +179,21 @@ def test_toppra_failure_returns_none(scene, X_WB):
     # holding the arm against gravity needs tens of N·m on J2: 1e-3 N·m limits cannot be met
     lim = replace(scene.limits, tau_max=np.full(6, 1e-3))
     q_b = np.array([0.5, 0.8, -0.3, 0.0, 0.4, 0.0])
-    assert tm.time_path(scene, X_WB, np.vstack([np.zeros(6), q_b]), torque=True, limits=lim) is None
-    assert tm.time_segment(scene, X_WB, np.zeros(6), q_b, torque=True, limits=lim) is None
+    assert tm.time_path(scene.at(X_WB), np.vstack([np.zeros(6), q_b]), torque=True, limits=lim) is None
+    assert tm.time_segment(scene.at(X_WB), np.zeros(6), q_b, torque=True, limits=lim) is None
 
 
 def test_time_path_input_errors_raise_and_still_paths_take_no_time(scene, X_WB):
     with pytest.raises(ValueError):
-        tm.time_path(scene, X_WB, np.zeros((3, 5)), torque=False)  # 5 columns for a 6-joint arm
-    assert tm.time_path(scene, X_WB, np.zeros((2, 6)), torque=False).duration == 0.0
+        tm.time_path(scene.at(X_WB), np.zeros((3, 5)), torque=False)  # 5 columns for a 6-joint arm
+    assert tm.time_path(scene.at(X_WB), np.zeros((2, 6)), torque=False).duration == 0.0
 
 
 # ---- torque limits -------------------------------------------------------------------------------
 
 def test_inverse_dynamics_at_rest_is_gravity_torque(scene, X_WB):
     q = np.array([[0.3, 0.7, -0.4, 0.2, 0.9, -0.1], [1.0, -0.2, 0.8, 0.0, -0.5, 0.4]])
-    tau = tm.inverse_dynamics(scene, X_WB, q, np.zeros_like(q), np.zeros_like(q))
+    tau = tm.inverse_dynamics(scene.at(X_WB), q, np.zeros_like(q), np.zeros_like(q))
     assert np.allclose(tau, [scene.gravity_torque(X_WB, qi) for qi in q], atol=1e-9)
     assert np.max(np.abs(tau)) > 1.0
 
@@ -201,26 +201,26 @@ def test_inverse_dynamics_at_rest_is_gravity_torque(scene, X_WB):
 def test_torque_limits_slow_the_motion_and_hold(scene, X_WB):
     qa = np.array([0.0, -0.3, 0.4, 0.0, 0.5, 0.0])
     qb = np.array([1.5, 0.9, -0.8, 1.0, -0.6, 1.2])
-    fast = tm.time_segment(scene, X_WB, qa, qb, torque=False)
+    fast = tm.time_segment(scene.at(X_WB), qa, qb, torque=False)
     assert isinstance(fast, tm.StraightSegment)
     # the study robot's own limits (180 / 40 N·m) do not bind here: the analytic profile is kept
-    same = tm.time_segment(scene, X_WB, qa, qb, torque=True)
+    same = tm.time_segment(scene.at(X_WB), qa, qb, torque=True)
     assert isinstance(same, tm.StraightSegment) and same.duration == fast.duration
     # lower tau_max between the static and the dynamic peak of the fast profile, per joint
-    tau_fast = tm.inverse_dynamics(scene, X_WB, *fast.sample(np.linspace(0, fast.duration, 400)))
+    tau_fast = tm.inverse_dynamics(scene.at(X_WB), *fast.sample(np.linspace(0, fast.duration, 400)))
     qs = fast.sample(np.linspace(0, fast.duration, 400))[0]
-    tau_static = tm.inverse_dynamics(scene, X_WB, qs, 0 * qs, 0 * qs)
+    tau_static = tm.inverse_dynamics(scene.at(X_WB), qs, 0 * qs, 0 * qs)
     peak_s, peak_d = np.abs(tau_static).max(axis=0), np.abs(tau_fast).max(axis=0)
     tau_max = peak_s + 0.5 * (peak_d - peak_s) + 0.05
     lim = replace(scene.limits, tau_max=tau_max)
-    assert not tm.within_torque_limits(scene, X_WB, fast, lim)
-    slow = tm.time_segment(scene, X_WB, qa, qb, torque=True, limits=lim)
+    assert not tm.within_torque_limits(scene.at(X_WB), fast, lim)
+    slow = tm.time_segment(scene.at(X_WB), qa, qb, torque=True, limits=lim)
     assert isinstance(slow, tm.ToppraSegment) and slow.torque_limited
     assert slow.duration > fast.duration * 1.01
     t = np.linspace(0.0, slow.duration, 1500)
     q, dq, ddq = slow.sample(t)
     assert np.allclose(q[0], qa, atol=1e-12) and np.allclose(q[-1], qb, atol=1e-12)
-    tau = tm.inverse_dynamics(scene, X_WB, q, dq, ddq)
+    tau = tm.inverse_dynamics(scene.at(X_WB), q, dq, ddq)
     assert np.all(np.abs(tau) <= tau_max * (1 + 1e-3))
     assert np.max(np.abs(tau) / tau_max) > 0.99  # the torque limit is what binds
     assert np.all(np.abs(ddq) <= scene.limits.a_max * (1 + 1e-3))
@@ -299,8 +299,8 @@ def test_sample_cycle_rejects_broken_tours():
 def test_cycle_with_toppra_segment(scene, X_WB):
     goals = np.array([[0.0, -0.5, 0.5, 0.0, 0.3, 0.0], [0.9, 0.2, -0.3, 0.5, -0.5, 0.8]])
     via = 0.5 * (goals[0] + goals[1]) + np.array([0.3, 0.0, 0.0, -0.3, 0.0, 0.0])
-    curved = tm.time_path(scene, X_WB, np.vstack([goals[1], via, goals[0]]), torque=True)
-    straight = tm.time_segment(scene, X_WB, goals[0], goals[1], torque=True)
+    curved = tm.time_path(scene.at(X_WB), np.vstack([goals[1], via, goals[0]]), torque=True)
+    straight = tm.time_segment(scene.at(X_WB), goals[0], goals[1], torque=True)
     assert curved is not None and straight is not None
     cyc = tm.sample_cycle([curved, straight], ["g0", "g1"], dwell=0.1, time_step=0.01)
     assert cyc.duration == pytest.approx(curved.duration + straight.duration + 0.2, abs=1e-12)
@@ -314,7 +314,7 @@ def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
     """τ = M(q) q̈ + C(q, q̇) q̇ − g(q), formed term by term with Drake, at moving samples."""
     rng = np.random.default_rng(11)
     q, dq, ddq = rng.uniform(-2, 2, (4, 6)), rng.uniform(-1.5, 1.5, (4, 6)), rng.uniform(-4, 4, (4, 6))
-    tau = tm.inverse_dynamics(scene, X_WB, q, dq, ddq)
+    tau = tm.inverse_dynamics(scene.at(X_WB), q, dq, ddq)
     plant, ctx = scene.plant, scene.plant.CreateDefaultContext()
     arm = scene.arm_v_index
     for i in range(len(q)):
@@ -325,4 +325,4 @@ def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
         expected = plant.CalcMassMatrix(ctx) @ vd + plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
         np.testing.assert_allclose(tau[i], expected[arm], atol=1e-9)
     # the velocity terms matter at these speeds: a gravity-only answer would differ
-    assert np.max(np.abs(tau - tm.inverse_dynamics(scene, X_WB, q, 0 * dq, ddq))) > 1e-2
+    assert np.max(np.abs(tau - tm.inverse_dynamics(scene.at(X_WB), q, 0 * dq, ddq))) > 1e-2

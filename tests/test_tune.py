@@ -10,8 +10,12 @@ from pathlib import Path
 import pytest
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.study.tune import (BO_ACQ_OPTIMIZERS, BO_ASK_STRATEGIES, BO_INITIAL_POINT_GENERATORS, GA_CROSSOVER,
-                                  SolveEvaluator, TaskScore, search_space, task_solver, tune)
+from drake_bpo.optimizers.bo import ACQ_OPTIMIZERS as BO_ACQ_OPTIMIZERS
+from drake_bpo.optimizers.bo import ASK_STRATEGIES as BO_ASK_STRATEGIES
+from drake_bpo.optimizers.bo import INITIAL_POINT_GENERATORS as BO_INITIAL_POINT_GENERATORS
+from drake_bpo.study.tune import SolveEvaluator, TaskScore, search_space, task_solver, tune
+
+GA_CROSSOVER = ("single_point", "two_points")  # the study's choices
 
 optuna = pytest.importorskip("optuna")
 
@@ -116,28 +120,26 @@ def space_and_solver():
 @pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
 @pytest.mark.parametrize("optimizer", ["ga", "bo", "sgd", "tpe", "cmaes"])
 def test_every_sampled_set_is_accepted_by_the_optimizer(optimizer, space_and_solver):
-    from drake_bpo.optimizers.base import make_optimizer, optimizer_class
+    from drake_bpo.optimizers.base import Evaluation, make_optimizer, optimizer_class
 
     space, solver = space_and_solver
     known = set(optimizer_class(optimizer).defaults)
     for i, params in enumerate(sampled(optimizer, 25, seed=7)):
         assert set(params) <= known, f"{optimizer}: {sorted(set(params) - known)} are not hyperparameters"
-        opt = make_optimizer(optimizer, space, seed=i, solver=solver, **params)
+        opt = make_optimizer(optimizer, space, seed=i, kinematics=solver.kinematics, **params)
         # and one ask/tell, where that is cheap: not an Adam descent (up to 10^6 IK steps at the upper
         # bounds), nor a constant-liar batch larger than BO's initial points (a GP fit per point)
         cheap = optimizer in ("ga", "tpe", "cmaes") or (optimizer == "bo" and
                                                          params.get("batch_size", 1) <= params["n_initial_points"])
         if cheap:
             x = space.clip(opt.ask())
-            opt.tell(x, 20.0)
-        close = getattr(opt, "close", None)
-        if close:
-            close()
+            opt.tell(x, Evaluation(20.0, False))
+        opt.close()
 
 
 # ---- a tiny real tuning run ----------------------------------------------------------------------------
 def test_tiny_sgd_tuning_end_to_end(tmp_path):
-    from drake_bpo.optimizers.run import load_params
+    from drake_bpo.config import load_params
 
     storage = f"sqlite:///{tmp_path / 'study.db'}"
     study = tune("sgd", TASKS, trials=3, budget_s=1.0, storage=storage, study_name="tiny", seed=3, out_dir=tmp_path)

@@ -2,12 +2,20 @@
 
 Contract (documented once here; implementations document only what differs):
 
-- An optimizer is built with a :class:`~drake_bpo.space.Space`, a seed and its hyperparameters (and, for
-  optimizers that need the scene, the task solver). All its randomness comes from
-  ``numpy.random.default_rng(seed)``: given the seed, a rerun proposes the same candidates.
-- ``ask()`` returns the next parameter vector to score (inside the space's bounds). ``tell(params, cost)``
-  reports its cost J [s] (the failure cost on failure). ``done`` becomes True when the optimizer has
-  nothing more to propose (the dummy after one candidate); otherwise it proposes forever.
+- An optimizer is built with a :class:`~drake_bpo.space.Space`, a seed and its hyperparameters (checked
+  against the optimizer's :attr:`Optimizer.schema`, see ``drake_bpo.optimizers.schema``) and, for an
+  optimizer that needs the robot's kinematics (``needs_kinematics``: SGD), a
+  :class:`~drake_bpo.kinematics.Kinematics`: the TCP pose and its Jacobian at a base pose and arm
+  configuration, the collision test and the reach test — never the task solver. All its randomness comes
+  from ``numpy.random.default_rng(seed)``: given the seed, a rerun proposes the same candidates.
+- ``ask()`` returns the next parameter vector to score (inside the space's bounds).
+  ``tell(params, evaluation)`` reports its :class:`Evaluation`: the score to minimize [s] (the cycle
+  time, the failure cost on failure, or a robust objective's score), whether it succeeded and the CPU
+  seconds the evaluation took. ``done`` becomes True when the optimizer has nothing more to propose (the
+  dummy after one candidate); otherwise it proposes forever. ``close()`` releases what the optimizer
+  holds (the GA's thread); a no-op for the others, safe to call twice.
+- Nothing else passes between an optimizer and the evaluator: the run loop (:func:`run`) asks, has the
+  evaluator (anything with ``evaluate(X_WB, deadline=...)``) score the pose, and tells.
 - The budget is the process CPU time (``time.process_time``) and covers everything: the optimizer's
   own work, every solver call, path planning and timing. :func:`run` stops when it is spent, or when the
   caller's ``stop`` says so, and returns the best so far (anytime).
@@ -16,14 +24,22 @@ Contract (documented once here; implementations document only what differs):
 
 from __future__ import annotations
 
+import importlib
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 
+from drake_bpo.optimizers.schema import Param, check_params
+from drake_bpo.optimizers.schema import defaults as schema_defaults
 from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
+
+# pandas is imported inside RunResult.trace_frame, the one method that needs it
 
 #: ``cost`` is the evaluation's cost (cycle time or failure cost) [s]; ``score`` the objective the optimizer
 #: was told (= ``cost`` for the plain objective, see ``Result.objective``); ``best_cost`` the best score so far
@@ -50,26 +66,14 @@ def objective_of(result) -> float:
     return float(result.cost if objective is None else objective)
 
 
-def best_row(rows: list[dict]) -> dict | None:
-    """The best of trace rows (``success``, ``cost``) by :func:`better`, the earliest among equals."""
+def best_row(rows: list[dict], key: str = "cost") -> dict | None:
+    """The best of trace rows (``success`` and ``key``: ``cost``, or ``score`` for the best by the
+    optimizer's objective, as the run loop keeps it) by :func:`better`, the earliest among equals."""
     best = None
     for r in rows:
-        if best is None or better(r["success"], r["cost"], best["success"], best["cost"]):
+        if best is None or better(r["success"], r[key], best["success"], best[key]):
             best = r
     return best
-
-
-def check_int(name: str, value: Any, minimum: int) -> int:
-    """A whole-number hyperparameter: ``value`` as an int, refused (ValueError) when it is not a whole
-    number (2.7, '3', True) or below ``minimum``."""
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if isinstance(value, (float, np.floating)) and float(value).is_integer():
-        ok = True
-    if not ok:
-        raise ValueError(f"{name} must be a whole number, but got {value!r}")
-    if int(value) < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, but got {value!r}")
-    return int(value)
 
 
 def check_told(name: str, pending: np.ndarray | None, params: np.ndarray) -> None:
@@ -89,42 +93,76 @@ def free_coordinates(space: Space) -> tuple[np.ndarray, np.ndarray]:
     return upper > lower, lower.copy()
 
 
+@dataclass(frozen=True)
+class Evaluation:
+    """What an optimizer is told about one candidate.
+
+    Attributes:
+        score: what the optimizer minimizes [s]: the cycle time, the failure cost on failure, or the
+            score of an objective such as ``drake_bpo.placements.RobustObjective``.
+        success: the base pose passed every stage.
+        cpu_s: CPU seconds [s] the evaluation took (BO's cost-aware ``EIps``/``PIps`` model it).
+    """
+
+    score: float
+    success: bool
+    cpu_s: float = 0.0
+
+
 class Optimizer:
-    """Base class of the base-pose optimizers (see the module doc for the contract)."""
+    """Base class of the base-pose optimizers (see the module doc for the contract).
+
+    Args:
+        space: the parameter space.
+        seed: seeds all of the optimizer's randomness.
+        kinematics: the robot's kinematics at the task (:class:`~drake_bpo.kinematics.Kinematics`),
+            for optimizers with ``needs_kinematics``; ignored by the others.
+        **params: hyperparameters, checked against :attr:`schema` (ValueError naming the field).
+    """
 
     name: ClassVar[str] = "abstract"
-    #: hyperparameters and their defaults (the study's tuned values where it has them)
-    defaults: ClassVar[dict[str, Any]] = {}
-    #: True when the optimizer needs the task solver (and its scene) besides ask/tell
-    needs_solver: ClassVar[bool] = False
+    #: the hyperparameters (``drake_bpo.optimizers.schema``): names, types, defaults (the study's tuned
+    #: values where it has them), allowed values and how they are tuned
+    schema: ClassVar[tuple[Param, ...]] = ()
+    #: True when the optimizer needs the robot's kinematics besides ask/tell
+    needs_kinematics: ClassVar[bool] = False
 
-    def __init__(self, space: Space, seed: int = 0, solver=None, **params: Any):
-        unknown = sorted(set(params) - set(self.defaults))
-        if unknown:
-            raise ValueError(f"{self.name}: unknown hyperparameters {unknown}; known: {sorted(self.defaults)}")
+    def __init__(self, space: Space, seed: int = 0, kinematics: "Kinematics | None" = None, **params: Any):
+        self.params = check_params(self.name, self.schema, params)
         self.space = space
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        self.params = {**self.defaults, **params}
-        self.solver = solver
+        self.kinematics = kinematics
         self.done = False
         self.best_params: np.ndarray | None = None
         self.best_cost = math.inf
 
+    #: the default of every hyperparameter (from :attr:`schema`; set for each subclass)
+    defaults: ClassVar[dict[str, Any]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.defaults = schema_defaults(cls.schema)
+
     def ask(self) -> np.ndarray:
         raise NotImplementedError
 
-    def tell(self, params: np.ndarray, cost: float) -> None:
-        """Record the cost of ``params``; subclasses extend :meth:`_tell` and call this first."""
+    def tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
+        """Record the evaluation of ``params``; subclasses extend :meth:`_tell` and call this first."""
         params = np.asarray(params, float)
-        if not np.isfinite(cost):
-            raise ValueError(f"{self.name}: cost must be finite, but got {cost=}")
-        if cost < self.best_cost:
-            self.best_cost, self.best_params = float(cost), params.copy()
-        self._tell(params, float(cost))
+        if not isinstance(evaluation, Evaluation):
+            raise TypeError(f"{self.name}: tell() takes an Evaluation, but got {evaluation!r}")
+        if not np.isfinite(evaluation.score):
+            raise ValueError(f"{self.name}: the score must be finite, but got {evaluation.score=}")
+        if evaluation.score < self.best_cost:
+            self.best_cost, self.best_params = float(evaluation.score), params.copy()
+        self._tell(params, evaluation)
 
-    def _tell(self, params: np.ndarray, cost: float) -> None:
+    def _tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         pass
+
+    def close(self) -> None:
+        """Release what the optimizer holds (a no-op unless an optimizer holds a thread or a process)."""
 
 
 class OneAtATime(Optimizer):
@@ -133,8 +171,8 @@ class OneAtATime(Optimizer):
     whose bounds coincide are kept out: :meth:`_propose` returns, and :meth:`_accept` gets, the free
     ones only; with every coordinate fixed the one point is proposed once, then ``done``."""
 
-    def __init__(self, space: Space, seed: int = 0, solver=None, **params: Any):
-        super().__init__(space, seed, solver=solver, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics=None, **params: Any):
+        super().__init__(space, seed, kinematics, **params)
         self._free, self._fixed = free_coordinates(space)
         self._pending: np.ndarray | None = None
 
@@ -142,8 +180,8 @@ class OneAtATime(Optimizer):
         """The free coordinates of the next candidate."""
         raise NotImplementedError
 
-    def _accept(self, free: np.ndarray, cost: float) -> None:
-        """The cost of the last proposal (its free coordinates)."""
+    def _accept(self, free: np.ndarray, score: float) -> None:
+        """The score [s] of the last proposal (its free coordinates)."""
         raise NotImplementedError
 
     def ask(self) -> np.ndarray:
@@ -156,14 +194,14 @@ class OneAtATime(Optimizer):
             self._pending = x
         return self._pending.copy()
 
-    def tell(self, params: np.ndarray, cost: float) -> None:
+    def tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         check_told(self.name, self._pending, params)
-        super().tell(params, cost)
+        super().tell(params, evaluation)
 
-    def _tell(self, params: np.ndarray, cost: float) -> None:
+    def _tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         self._pending = None
         if self._free.any():
-            self._accept(params[self._free], cost)
+            self._accept(params[self._free], float(evaluation.score))
         else:
             self.done = True
 
@@ -191,12 +229,12 @@ def optimizer_class(name: str) -> type[Optimizer]:
     return _REGISTRY[name]
 
 
-def make_optimizer(name: str, space: Space, seed: int = 0, solver=None, **params: Any) -> Optimizer:
-    """Build a registered optimizer by name."""
+def make_optimizer(name: str, space: Space, seed: int = 0, kinematics=None, **params: Any) -> Optimizer:
+    """Build a registered optimizer by name (``kinematics``: see :class:`Optimizer`)."""
     cls = optimizer_class(name)
-    if cls.needs_solver and solver is None:
-        raise ValueError(f"optimizer {name!r} needs the task solver")
-    return cls(space, seed, solver=solver, **params)
+    if cls.needs_kinematics and kinematics is None:
+        raise ValueError(f"optimizer {name!r} needs the robot's kinematics (kinematics=solver.kinematics)")
+    return cls(space, seed, kinematics, **params)
 
 
 #: the modules that hold the bundled optimizers (each registers itself on import)
@@ -204,8 +242,6 @@ BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd", "tpe", "cma_es")
 
 
 def _load_all() -> None:
-    import importlib
-
     for module in BUNDLED:
         importlib.import_module(f"drake_bpo.optimizers.{module}")
 
@@ -257,12 +293,6 @@ class RunResult:
     def best_cost(self) -> float:
         return float(self.best.cost) if self.best is not None else math.inf
 
-    def first_success_cpu(self) -> float | None:
-        for row in self.trace:
-            if row["success"]:
-                return row["cpu_time"]
-        return None
-
     def trace_frame(self):
         import pandas as pd
 
@@ -270,13 +300,14 @@ class RunResult:
         return pd.DataFrame(rows, columns=list(TRACE_COLUMNS))
 
 
-def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict], None] | None = None,
+def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[dict], None] | None = None,
         stop: Callable[[], bool] | None = None, max_evals: int | None = None) -> RunResult:
-    """The loop that joins an optimizer to the task solver: ask, evaluate, tell, record.
+    """The loop that joins an optimizer to the evaluator: ask, evaluate, tell, record.
 
-    ``solver`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a Result:
-    the TaskSolver, or an objective that wraps it (``drake_bpo.placements.RobustObjective``); the
-    optimizer is told ``Result.objective`` and the best is the best by it.
+    ``evaluator`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a
+    Result: the TaskSolver, or an objective that wraps it (``drake_bpo.placements.RobustObjective``);
+    the optimizer is told an :class:`Evaluation` of ``Result.objective``, the success and the CPU
+    seconds of the ``evaluate`` call, and the best is the best by the objective.
 
     Stops when the budget is spent, ``stop()`` returns True, the optimizer is done, or after
     ``max_evals``; a KeyboardInterrupt also stops it and the best so far is returned."""
@@ -291,9 +322,10 @@ def run(optimizer: Optimizer, solver, budget: Budget, *, on_eval: Callable[[dict
             params = space.clip(optimizer.ask())
             if budget.exhausted():  # the optimizer's own work may have spent the rest
                 break
-            result = solver.evaluate(space.to_pose(params), deadline=budget.deadline)
+            t0 = time.process_time()
+            result = evaluator.evaluate(space.to_pose(params), deadline=budget.deadline)
             score = objective_of(result)
-            optimizer.tell(params, score)
+            optimizer.tell(params, Evaluation(score, bool(result.success), time.process_time() - t0))
             if better(result.success, score, None if res.best is None else res.best.success,
                       math.inf if res.best is None else objective_of(res.best)):
                 res.best, res.best_params = result, params.copy()

@@ -12,11 +12,8 @@ operations of the GP fit cost several times more process CPU time (spinning thre
 
 from __future__ import annotations
 
-import math
-import time
 from collections import deque
 from contextlib import contextmanager
-from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
@@ -24,12 +21,16 @@ import skopt
 from skopt.utils import cook_estimator
 from threadpoolctl import ThreadpoolController
 
-from drake_bpo.optimizers.base import Optimizer, free_coordinates, register
+from drake_bpo.optimizers.base import Evaluation, Optimizer, free_coordinates, register
+from drake_bpo.optimizers.schema import Param, Tune
 
 ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge", "EIps", "PIps")
 INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")
 ACQ_OPTIMIZERS = ("sampling", "lbfgs", "auto")
 ASK_STRATEGIES = ("default", "cl_min", "cl_mean", "cl_max")
+#: the study's tuning choices (its order); EIps/PIps are ours (cost-aware, they model the evaluation time)
+_TUNED_ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge", "EIps", "PIps")
+_TUNED_ASK_STRATEGIES = ("cl_min", "cl_mean", "cl_max", "default")
 
 _threadpools: ThreadpoolController | None = None
 
@@ -59,48 +60,46 @@ class BayesianOptimization(Optimizer):
 
     Hyperparameters (defaults: the study's tuned values; the options: the study's search space):
 
-    - ``acq_func``: EI | LCB | PI | gp_hedge | EIps | PIps. The "ps" variants model the evaluation
-      time too: it is the process CPU time [s] from ``ask()`` returning to ``tell()`` (what
-      :func:`~drake_bpo.optimizers.base.run` spends on the evaluation), so with them a rerun with the
-      same seed proposes the same candidates only as long as the measured times agree.
-    - ``xi`` (> 0): exploration margin of EI/PI [s of cost]; ``kappa`` (> 0): of LCB.
-    - ``n_initial_points`` (≥ 1): points from ``initial_point_generator`` before the GP is used.
-    - ``initial_point_generator``: random | sobol | halton | hammersly | lhs.
-    - ``acq_optimizer``: sampling (best of 10 000 random points) | lbfgs | auto.
-    - ``ask_strategy``: default (one point per model fit) | cl_min | cl_mean | cl_max (constant liar:
-      ``batch_size`` points per fit, proposed one by one). ``batch_size`` (≥ 1) is ignored by default.
+    - ``acq_func``: the "ps" variants (EIps, PIps) model the evaluation time too: the
+      :class:`~drake_bpo.optimizers.base.Evaluation`'s ``cpu_s``, so with them a rerun with the same
+      seed proposes the same candidates only as long as the measured times agree.
+    - ``acq_optimizer`` sampling: the best of 10 000 random points.
+    - ``ask_strategy`` default: one point per model fit; cl_*: constant liar, ``batch_size`` points per
+      fit, proposed one by one (``batch_size`` is ignored by default).
 
     Parameters whose bounds coincide (a fixed coordinate) are kept out of the GP and returned as is;
     with every coordinate fixed the one point is proposed once, then ``done``.
     """
 
     name = "bo"
-    defaults = {"acq_func": "EI", "xi": 0.0973, "kappa": 1.96, "n_initial_points": 31,
-                "initial_point_generator": "hammersly", "acq_optimizer": "sampling",
-                "ask_strategy": "default", "batch_size": 1}
+    schema = (
+        Param("acq_func", "choice", "EI", "the acquisition function", choices=ACQ_FUNCS,
+              tune=Tune(choices=_TUNED_ACQ_FUNCS, note="EIps, PIps ours")),
+        Param("kappa", "float", 1.96, "exploration margin of LCB", low=0, low_open=True,
+              tune=Tune(1.5, 2.5, when=lambda v: v["acq_func"] == "LCB")),
+        Param("xi", "float", 0.0973, "exploration margin of EI/PI [s of cost]", low=0, low_open=True,
+              tune=Tune(1e-4, 1e-1, when=lambda v: v["acq_func"] in ("EI", "PI", "EIps", "PIps"))),
+        Param("n_initial_points", "int", 31, "points from the initial point generator before the GP is used",
+              low=1, tune=Tune(5, 100)),
+        Param("initial_point_generator", "choice", "hammersly", "the initial points",
+              choices=INITIAL_POINT_GENERATORS, tune=Tune()),
+        Param("ask_strategy", "choice", "default", "points per model fit (cl_*: constant liar)",
+              choices=ASK_STRATEGIES, tune=Tune(choices=_TUNED_ASK_STRATEGIES)),
+        Param("batch_size", "int", 1, "points per model fit with a constant liar", low=1,
+              tune=Tune(2, 50, when=lambda v: v["ask_strategy"] != "default")),
+        Param("acq_optimizer", "choice", "sampling", "how the acquisition is maximized",
+              choices=ACQ_OPTIMIZERS, tune=Tune()),
+    )
 
-    def __init__(self, space, seed: int = 0, solver=None, **params: Any):
-        super().__init__(space, seed, solver=solver, **params)
+    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
+        super().__init__(space, seed, kinematics, **params)
         p = self.params
-        for key, options in (("acq_func", ACQ_FUNCS), ("initial_point_generator", INITIAL_POINT_GENERATORS),
-                             ("acq_optimizer", ACQ_OPTIMIZERS), ("ask_strategy", ASK_STRATEGIES)):
-            if p[key] not in options:
-                raise ValueError(f"bo: {key} must be one of {list(options)}, but got {p[key]!r}")
-        for key in ("xi", "kappa"):
-            v = p[key]
-            if isinstance(v, bool) or not isinstance(v, Real) or not (math.isfinite(v) and v > 0):
-                raise ValueError(f"bo: {key} must be a positive number, but got {v!r}")
-        for key in ("n_initial_points", "batch_size"):
-            v = p[key]
-            if isinstance(v, bool) or not isinstance(v, Integral) or v < 1:
-                raise ValueError(f"bo: {key} must be an integer >= 1, but got {v!r}")
 
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)
         self._free, self._fixed_values = free_coordinates(space)
         self._per_second = p["acq_func"].endswith("ps")
         self._batch = int(p["batch_size"]) if p["ask_strategy"] != "default" else None
         self._queue: deque[list[float]] = deque()
-        self._asked_at: float | None = None
         random_state = int(self.rng.integers(0, 2**31 - 1))
         self.opt: skopt.Optimizer | None = None
         if self._free.any():
@@ -124,7 +123,6 @@ class BayesianOptimization(Optimizer):
                 with _one_blas_thread():
                     self._ask_model()
             x = self._full(self._queue[0])
-        self._asked_at = time.process_time()
         return x
 
     def _ask_model(self) -> None:
@@ -133,7 +131,7 @@ class BayesianOptimization(Optimizer):
         else:
             self._queue.extend(self.opt.ask(n_points=self._batch, strategy=self.params["ask_strategy"]))
 
-    def _tell(self, params: np.ndarray, cost: float) -> None:
+    def _tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         if self.opt is None:
             self.done = True
             return
@@ -141,11 +139,9 @@ class BayesianOptimization(Optimizer):
             self._queue.clear()  # the next ask() takes the point of the model fitted now
         elif self._queue and np.array_equal(self._full(self._queue[0]), params):
             self._queue.popleft()
-        y: Any = cost
+        y: Any = float(evaluation.score)
         if self._per_second:
-            seconds = time.process_time() - self._asked_at if self._asked_at is not None else 0.0
-            y = [cost, max(seconds, 1e-6)]
-        self._asked_at = None
+            y = [y, max(evaluation.cpu_s, 1e-6)]
         x = [float(v) for v in self.space.clip(params)[self._free]]
         # a batch gets one model fit, after its last point (as if told all at once)
         with _one_blas_thread():

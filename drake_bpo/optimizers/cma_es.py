@@ -24,14 +24,13 @@ seed, the population size and ``should_stop()``; IPOP on top of it is a few line
 
 from __future__ import annotations
 
-import math
-from numbers import Real
 from typing import Any
 
 import numpy as np
 from cmaes import CMA
 
-from drake_bpo.optimizers.base import OneAtATime, check_int, register
+from drake_bpo.optimizers.base import OneAtATime, register
+from drake_bpo.optimizers.schema import Param, Tune
 
 
 @register
@@ -50,18 +49,22 @@ class CMAES(OneAtATime):
     """
 
     name = "cmaes"
-    defaults = {"sigma0": 1 / 6, "population_size": 0, "inc_popsize": 2}
+    schema = (
+        Param("sigma0", "float", 1 / 6, "the initial step size, a fraction of the width per coordinate",
+              low=0, high=1, low_open=True, tune=Tune(0.02, 0.5, log=True)),
+        Param("population_size", "int", 0, "candidates per generation of the first run (0: the library's; below 4 its rank-mu "
+              "learning rate is 0)",
+              low=4, also=(0,), tune=Tune(4, 64, log=True)),
+        Param("inc_popsize", "int", 2, "the population's factor at each restart (2: IPOP)", low=1),
+    )
 
-    def __init__(self, space, seed: int = 0, solver=None, **params: Any):
-        super().__init__(space, seed, solver=solver, **params)
+    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
+        if params.get("population_size", 0) is None:  # YAML's null: the library's default
+            params["population_size"] = 0
+        super().__init__(space, seed, kinematics, **params)
         p = self.params
-        s = p["sigma0"]
-        if isinstance(s, bool) or not isinstance(s, Real) or not (math.isfinite(s) and 0 < s <= 1):
-            raise ValueError(f"cmaes: sigma0 must be in (0, 1] (a fraction of the width), but got {s!r}")
-        pop = 0 if p["population_size"] is None else check_int("cmaes: population_size", p["population_size"], 0)
-        if 0 < pop < 4:  # below 4 the library's rank-mu learning rate is 0 (a division by zero)
-            raise ValueError(f"cmaes: population_size must be 0 (the library's default) or at least 4, but got {pop}")
-        self._inc = check_int("cmaes: inc_popsize", p["inc_popsize"], 1)
+        pop = p["population_size"]
+        self._inc = p["inc_popsize"]
         self._bounds = np.column_stack([space.lower, space.upper]).astype(float)[self._free]
         #: restarts so far; ``cma`` is the current run (read it, don't drive it)
         self.restarts = 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_bpo.optimizers.base import Optimizer, register
+from drake_bpo.optimizers.base import Evaluation, Optimizer, register
 
 
 @register
@@ -16,5 +16,5 @@ class Dummy(Optimizer):
     def ask(self) -> np.ndarray:
         return self.space.nominal()
 
-    def _tell(self, params: np.ndarray, cost: float) -> None:
+    def _tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         self.done = True

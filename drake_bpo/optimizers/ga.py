@@ -15,17 +15,16 @@ the cached cost answers it without a new evaluation, so ``ask()`` only returns v
 from __future__ import annotations
 
 import logging
-import math
 import queue
 import threading
 import warnings
-from numbers import Integral, Real
 from typing import Any, Callable
 
 import numpy as np
 import pygad
 
-from drake_bpo.optimizers.base import Optimizer, check_told, register
+from drake_bpo.optimizers.base import Evaluation, Optimizer, check_told, register
+from drake_bpo.optimizers.schema import Param, Tune
 
 #: standard deviation of the Gaussian mutation noise (m for positions, rad for rotation elements)
 MUTATION_STD = 1.0
@@ -147,29 +146,13 @@ def _clipped_crossover(method: str, lower: np.ndarray, upper: np.ndarray) -> Cal
     return crossover
 
 
-def _check_int(params: dict, name: str, lo: int, hi: float = math.inf) -> int:
-    v = params[name]
-    if isinstance(v, bool) or not isinstance(v, Integral) or not lo <= v <= hi:
-        raise ValueError(f"ga: {name} must be an integer in [{lo}, {hi}], but got {v!r}")
-    return int(v)
-
-
 @register
 class GeneticAlgorithm(Optimizer):
     """PyGAD's genetic algorithm; fitness = −J.
 
-    Hyperparameters (defaults: the study's tuned values):
-
-    - ``population_size`` (≥ 2): solutions per generation; the initial one is uniform in the bounds.
-    - ``num_generations`` (≥ 1): generations after the initial population; then ``done``.
-    - ``num_parents_mating`` (1..population_size): parents selected for crossover each generation.
-    - ``keep_elitism`` (0..population_size): best solutions carried over unchanged.
-    - ``keep_parents`` (−1..num_parents_mating; −1 = all): parents carried over; PyGAD uses it only
-      when ``keep_elitism`` is 0.
-    - ``mutation_probability`` (0..1): per gene, the chance of adding N(0, 1) noise (m, rad).
-    - ``crossover_type``: single_point | two_points | uniform | scattered (PyGAD's operators).
-    - ``parent_selection_type``: sss | rws | sus | random | tournament | rank (PyGAD's; the study
-      did not tune it and kept PyGAD's default ``sss``).
+    Hyperparameters: :attr:`schema` (defaults: the study's tuned values; PyGAD uses ``keep_parents``
+    only when ``keep_elitism`` is 0; ``parent_selection_type`` was not tuned by the study, which kept
+    PyGAD's default ``sss``).
 
     Crossover and mutation results are clipped to the space's bounds. ``ask()`` returns the same
     vector until it is told; ``tell()`` must report that vector. ``close()`` ends the GA thread
@@ -177,27 +160,29 @@ class GeneticAlgorithm(Optimizer):
     """
 
     name = "ga"
-    defaults = {"population_size": 25, "num_generations": 264, "mutation_probability": 0.269,
-                "num_parents_mating": 14, "keep_parents": 12, "keep_elitism": 3,
-                "crossover_type": "single_point", "parent_selection_type": "sss"}
+    schema = (
+        Param("population_size", "int", 25, "solutions per generation (the first uniform in the bounds)", low=2,
+              tune=Tune(5, 50)),
+        Param("num_parents_mating", "int", 14, "parents selected for crossover each generation", low=1,
+              high_from="population_size", tune=Tune(1, high_from="population_size")),
+        Param("num_generations", "int", 264, "generations after the initial population; then done", low=1,
+              tune=Tune(10, 400)),
+        Param("mutation_probability", "float", 0.269, "per gene, the chance of N(0, 1) noise (m, rad)",
+              low=0, high=1, tune=Tune(0.005, 0.3)),
+        Param("crossover_type", "choice", "single_point", "PyGAD's crossover operator",
+              choices=tuple(CROSSOVER_TYPES), tune=Tune(choices=("single_point", "two_points"))),
+        Param("keep_elitism", "int", 3, "best solutions carried over unchanged", low=0,
+              high_from="population_size", tune=Tune(1, 5)),
+        Param("keep_parents", "int", 12, "parents carried over (−1: all)", low=-1, high_from="num_parents_mating",
+              tune=Tune(-1, high_from="num_parents_mating")),
+        Param("parent_selection_type", "choice", "sss", "PyGAD's parent selection", choices=PARENT_SELECTION_TYPES),
+    )
 
-    def __init__(self, space, seed: int = 0, solver=None, **params: Any):
-        super().__init__(space, seed, solver=solver, **params)
+    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
+        super().__init__(space, seed, kinematics, **params)
         p = self.params
-        pop = _check_int(p, "population_size", 2)
-        gens = _check_int(p, "num_generations", 1)
-        mating = _check_int(p, "num_parents_mating", 1, pop)
-        keep_parents = _check_int(p, "keep_parents", -1, mating)
-        elitism = _check_int(p, "keep_elitism", 0, pop)
-        prob = p["mutation_probability"]
-        if isinstance(prob, bool) or not isinstance(prob, Real) or not 0.0 <= prob <= 1.0:
-            raise ValueError(f"ga: mutation_probability must be in [0, 1], but got {prob!r}")
-        if p["crossover_type"] not in CROSSOVER_TYPES:
-            raise ValueError(f"ga: crossover_type must be one of {sorted(CROSSOVER_TYPES)}, "
-                             f"but got {p['crossover_type']!r}")
-        if p["parent_selection_type"] not in PARENT_SELECTION_TYPES:
-            raise ValueError(f"ga: parent_selection_type must be one of {list(PARENT_SELECTION_TYPES)}, "
-                             f"but got {p['parent_selection_type']!r}")
+        pop, gens, mating = p["population_size"], p["num_generations"], p["num_parents_mating"]
+        keep_parents, elitism, prob = p["keep_parents"], p["keep_elitism"], p["mutation_probability"]
 
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)
         initial = np.array([space.sample(self.rng) for _ in range(pop)], float)
@@ -235,12 +220,12 @@ class GeneticAlgorithm(Optimizer):
                 raise RuntimeError("ga: PyGAD finished without requesting an evaluation")
         return self._pending.copy()
 
-    def tell(self, params: np.ndarray, cost: float) -> None:
+    def tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
         check_told(self.name, self._pending, params)
-        super().tell(params, cost)
+        super().tell(params, evaluation)
 
-    def _tell(self, params: np.ndarray, cost: float) -> None:
-        self._pending = self._bridge.reply(cost)
+    def _tell(self, params: np.ndarray, evaluation: Evaluation) -> None:
+        self._pending = self._bridge.reply(evaluation.score)
         if self._pending is None:
             self.done = True
 

@@ -14,6 +14,10 @@ its parameters are the candidate that ``ask`` returns and the task solver scores
 restarts from a new random base: by default the first uniform sample that passes the solver's cheap
 reach test (``start_tries``), so that descents start where the goals can be reached.
 
+Everything SGD knows of the robot and the task comes through :class:`drake_bpo.kinematics.Kinematics`
+(TCP pose and DLS step with its Jacobian, the collision test, the reach test): it never sees the
+task solver.
+
 The descent's postures, and a few more DLS postures per goal (``extra_postures``), screen the candidate
 (``screen_collisions``): a descent with no collision-free posture for some goal is dropped and the next one
 started, since the solver's collision-free IK would most likely fail there. The solver scores a candidate
@@ -23,15 +27,15 @@ as it scores any base pose: its cost does not depend on who proposed it (``drake
 from __future__ import annotations
 
 import math
-from numbers import Real
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.math import RigidTransform
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.math import RigidTransform, atan2, cos, sin, sqrt
 
-from drake_bpo.ik import IKOptions, angular_distance, dls_step
-from drake_bpo.robot import one_turn
-from drake_bpo.optimizers.base import Optimizer, check_int, register
+from drake_bpo.ik import IKOptions, angular_distance
+from drake_bpo.optimizers.base import Optimizer, register
+from drake_bpo.optimizers.schema import Param, Tune
+from drake_bpo.robot import sample_configuration
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
 DISTINCT = IKOptions.distinct  # screen postures are distinct as the solver's IK counts them [rad] modulo 2π
@@ -45,8 +49,6 @@ def pose_distance(X_WT: RigidTransform, X_WG: RigidTransform) -> float:
 
 
 def _ad_sqrt(x):
-    from pydrake.math import sqrt
-
     return sqrt(x)
 
 
@@ -56,8 +58,6 @@ def _skew(v):
 
 def _rotvec_matrix_ad(r) -> np.ndarray:
     """Rodrigues' formula on AutoDiffXd scalars: exp([r]×)."""
-    from pydrake.math import cos, sin
-
     theta2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
     K = _skew(r)
     eye = np.eye(3).astype(object) + 0 * r[0]
@@ -71,8 +71,6 @@ def delta_and_gradient(space, params: np.ndarray, X_BT: RigidTransform, X_WG: Ri
     """δ(X_WB(params) · X_BT, X_WG) and its gradient with respect to the base parameters (AutoDiffXd).
 
     X_BT is the TCP pose in the base frame at the current joint configuration (held fixed)."""
-    from pydrake.math import atan2
-
     p = InitializeAutoDiff(np.asarray(params, float)).ravel()
     R_nom = space.X_W_nominal.rotation().matrix()
     R_WB = R_nom.astype(object) + 0 * p[0]
@@ -96,55 +94,39 @@ def delta_and_gradient(space, params: np.ndarray, X_BT: RigidTransform, X_WG: Ri
 
 @register
 class AdamSGD(Optimizer):
-    """Adam over IK solutions (see the module doc). Hyperparameters: ``lr`` α, ``beta1`` β1,
-    ``beta2`` β2, ``eps``, ``local_ik_iter`` (IK steps per goal per Adam step), ``local_opt_steps``
-    (Adam steps per descent), ``damping`` λ of the damped-least-squares IK [m, rad], ``max_ik_step``
-    the largest joint move of one IK step [rad], ``start_tries``:
-    a descent starts at the first of up to this many uniform samples that passes the solver's cheap
-    reach and pedestal tests (~0.03 ms each; 1 gives the study's plain uniform start),
-    ``extra_postures`` (further DLS postures per goal for the screen), ``screen_collisions`` (drop
-    descents with no collision-free posture for some goal) and ``descents_per_ask``. With
-    ``start_tries=1, extra_postures=0, screen_collisions=False, descents_per_ask=1`` it is the study's
-    plain variant."""
+    """Adam over IK solutions (see the module doc; the hyperparameters: :attr:`schema`). A descent
+    starts at the first of up to ``start_tries`` uniform samples that passes the reach test (~0.03 ms
+    each; 1 gives the study's plain uniform start). :attr:`PLAIN` gives the study's plain variant."""
 
     name = "sgd"
-    needs_solver = True
-    defaults = {"lr": 0.392, "beta1": 0.875, "beta2": 0.974, "eps": 1e-8, "local_ik_iter": 33,
-                "local_opt_steps": 44, "damping": 0.05, "max_ik_step": 0.6, "start_tries": 200,
-                "extra_postures": 4, "screen_collisions": True, "descents_per_ask": 4}
+    needs_kinematics = True
+    schema = (
+        Param("lr", "float", 0.392, "Adam's step size α", low=0, low_open=True,
+              tune=Tune(1e-5, 1.0, log=True)),
+        Param("beta1", "float", 0.875, "Adam's β1", low=0, high=1, high_open=True,
+              tune=Tune(1e-5, 1.0, log=True, name="one_minus_beta1", to_value=lambda u: 1.0 - u)),
+        Param("beta2", "float", 0.974, "Adam's β2", low=0, high=1, high_open=True,
+              tune=Tune(1e-5, 1.0, log=True, name="one_minus_beta2", to_value=lambda u: 1.0 - u)),
+        Param("local_ik_iter", "int", 33, "DLS IK steps per goal per Adam step", low=1,
+              tune=Tune(1, 1000, log=True)),
+        Param("local_opt_steps", "int", 44, "Adam steps per descent", low=1, tune=Tune(1, 1000, log=True)),
+        Param("eps", "float", 1e-8, "Adam's ε", low=0, low_open=True),
+        Param("damping", "float", 0.05, "λ of the damped-least-squares IK [m, rad]", low=0, low_open=True),
+        Param("max_ik_step", "float", 0.6, "the largest joint move of one IK step [rad]", low=0, low_open=True),
+        Param("start_tries", "int", 200, "uniform samples tried for a start that passes the reach test", low=1),
+        Param("extra_postures", "int", 4, "further DLS postures per goal for the collision screen", low=0),
+        Param("screen_collisions", "bool", True, "drop descents with no collision-free posture for some goal"),
+        Param("descents_per_ask", "int", 4, "descents tried per ask", low=1),
+    )
     #: the hyperparameters that make the study's plain variant
     PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1}
 
-    def __init__(self, space, seed=0, solver=None, **params):
-        super().__init__(space, seed, solver, **params)
-        p = self.params
-        for key in ("lr", "eps", "damping", "max_ik_step", "beta1", "beta2"):
-            v = p[key]
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, Real) or not math.isfinite(v):
-                raise ValueError(f"sgd: {key} must be a finite number, but got {v!r}")
-        for key in ("lr", "eps", "damping", "max_ik_step"):
-            if not p[key] > 0:
-                raise ValueError(f"sgd: {key} must be positive, but got {p[key]!r}")
-        for key in ("beta1", "beta2"):
-            if not 0 <= p[key] < 1:
-                raise ValueError(f"sgd: {key} must lie in [0, 1), but got {p[key]!r}")
-        for key in ("local_ik_iter", "local_opt_steps", "start_tries", "descents_per_ask"):
-            p[key] = check_int(f"sgd: {key}", p[key], 1)
-        p["extra_postures"] = check_int("sgd: extra_postures", p["extra_postures"], 0)
-        if not isinstance(p["screen_collisions"], (bool, np.bool_)):
-            raise ValueError(f"sgd: screen_collisions must be true or false, but got {p['screen_collisions']!r}")
-        self.scene = solver.scene if solver is not None else None
-        self.goals = list(solver.goals) if solver is not None else []
-        self._ctx = self.scene.context if self.scene is not None else None  # shared, see Scene.context
+    def __init__(self, space, seed=0, kinematics=None, **params):
+        super().__init__(space, seed, kinematics, **params)
         self.descents = 0
         self.converged = 0
 
     # ---- IK inner loop -------------------------------------------------------------------------------
-    def _tcp(self, X_WB: RigidTransform, q: np.ndarray):
-        scene = self.scene
-        pc = scene.set_configuration(X_WB, q, self._ctx)
-        return pc, scene.robot.tcp_frame.CalcPoseInWorld(pc)
-
     def ik_steps(self, X_WB: RigidTransform, goal, q: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
         """Damped-least-squares IK steps toward goal.X_WG; returns (q, within tolerance).
 
@@ -155,12 +137,11 @@ class AdamSGD(Optimizer):
         damping, max_step = self.params["damping"], self.params["max_ik_step"]
         tol = goal.tolerance
         for _ in range(int(steps)):
-            q_next, X_WT, _ = dls_step(self.scene, self._ctx, X_WB, q, goal.X_WG, damping, max_step)
+            q_next, X_WT, _ = self.kinematics.dls_step(X_WB, q, goal.X_WG, damping, max_step)
             if tol.contains(goal.X_WG, X_WT):
                 return q, True
             q = q_next
-        _, X_WT = self._tcp(X_WB, q)
-        return q, bool(tol.contains(goal.X_WG, X_WT))
+        return q, bool(tol.contains(goal.X_WG, self.kinematics.tcp_pose(X_WB, q)))
 
     def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
         """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
@@ -168,18 +149,18 @@ class AdamSGD(Optimizer):
         ``screen_collisions``, only collision-free ones are kept (checker paddings, ~0.08 ms a check),
         and None says some goal has none: the solver's collision-free IK would most likely fail there
         too, at ~0.3 s."""
-        lim = self.scene.limits
-        lo, hi = one_turn(lim.q_lower, lim.q_upper)
+        kin = self.kinematics
         screen = bool(self.params["screen_collisions"])
         out = []
-        for i, goal in enumerate(self.goals):
+        for i, goal in enumerate(kin.goals):
             found = [qs[i].copy()]
             for _ in range(int(self.params["extra_postures"])):
-                q, ok = self.ik_steps(X_WB, goal, self.rng.uniform(lo, hi), self.params["local_ik_iter"])
+                q, ok = self.ik_steps(X_WB, goal, sample_configuration(self.rng, kin.q_lower, kin.q_upper),
+                                          self.params["local_ik_iter"])
                 if ok and all(angular_distance(q, s) > DISTINCT for s in found):
                     found.append(q)
             if screen:
-                found = [q for q in found if self.scene.collision_free(X_WB, q)]
+                found = [q for q in found if kin.collision_free(X_WB, q)]
                 if not found:
                     return None
             out.append(found)
@@ -190,10 +171,9 @@ class AdamSGD(Optimizer):
         IK converged, else None)."""
         p = self.params
         space = self.space
+        kin = self.kinematics
         x = self.start()
-        lim = self.scene.limits
-        lo, hi = one_turn(lim.q_lower, lim.q_upper)
-        qs = [self.rng.uniform(lo, hi) for _ in self.goals]
+        qs = [sample_configuration(self.rng, kin.q_lower, kin.q_upper) for _ in kin.goals]
         m = np.zeros(space.dim)
         v = np.zeros(space.dim)
         b1, b2, lr, eps = p["beta1"], p["beta2"], p["lr"], p["eps"]
@@ -202,13 +182,11 @@ class AdamSGD(Optimizer):
             X_WB = space.to_pose(x)
             grad = np.zeros(space.dim)
             all_ok = True
-            for i, goal in enumerate(self.goals):
+            for i, goal in enumerate(kin.goals):
                 qs[i], ok = self.ik_steps(X_WB, goal, qs[i], p["local_ik_iter"])
                 all_ok &= ok
                 if not ok:
-                    pc = self.scene.set_configuration(X_WB, qs[i], self._ctx)
-                    X_BT = self.scene.robot.tcp_frame.CalcPose(pc, self.scene.robot.base_frame)
-                    _, g = delta_and_gradient(space, x, X_BT, goal.X_WG)
+                    _, g = delta_and_gradient(space, x, kin.tcp_in_base(X_WB, qs[i]), goal.X_WG)
                     grad += g
             if all_ok:
                 self.converged += 1
@@ -226,7 +204,7 @@ class AdamSGD(Optimizer):
         x = self.space.sample(self.rng)
         for _ in range(int(self.params["start_tries"]) - 1):
             X_WB = self.space.to_pose(x)
-            if not self.solver.cheap_reject(X_WB):
+            if not self.kinematics.reach_test(X_WB):
                 break
             x = self.space.sample(self.rng)
         return x

@@ -23,7 +23,8 @@ import numpy as np
 import optuna
 from optuna.distributions import FloatDistribution
 
-from drake_bpo.optimizers.base import OneAtATime, check_int, register
+from drake_bpo.optimizers.base import OneAtATime, register
+from drake_bpo.optimizers.schema import Param, Tune
 
 COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -58,14 +59,17 @@ class TPE(OneAtATime):
     """
 
     name = "tpe"
-    defaults = {"n_startup_trials": 10, "multivariate": True}
+    schema = (
+        Param("n_startup_trials", "int", 10, "random candidates before the Parzen estimators", low=0,
+              tune=Tune(1, 100, log=True)),
+        Param("multivariate", "bool", True, "one joint Parzen estimator over all coordinates",
+              tune=Tune(choices=(False, True))),
+    )
 
-    def __init__(self, space, seed: int = 0, solver=None, **params: Any):
-        super().__init__(space, seed, solver=solver, **params)
+    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
+        super().__init__(space, seed, kinematics, **params)
         p = self.params
-        n_startup = check_int("tpe: n_startup_trials", p["n_startup_trials"], 0)
-        if not isinstance(p["multivariate"], (bool, np.bool_)):
-            raise ValueError(f"tpe: multivariate must be true or false, but got {p['multivariate']!r}")
+        n_startup = p["n_startup_trials"]
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)
         self._distributions = {COORDINATES[i]: FloatDistribution(float(lower[i]), float(upper[i]))
                                for i in np.flatnonzero(self._free)}

@@ -26,6 +26,8 @@ import pandas as pd
 from drake_bpo.errors import InputError
 from drake_bpo.study import stats
 
+# matplotlib is imported inside the plotting functions: the tables and tests need none of it
+
 SET_ORDER = ["simple", "hard", "real", "edge_medium", "edge_hard"]
 OPTIMIZER_ORDER = stats.OPTIMIZER_ORDER
 SPACE_ORDER = ["xyz", "xyz_rotvec"]
@@ -601,18 +603,3 @@ def _report_markdown(results_dir: Path, runs_all: pd.DataFrame, runs: pd.DataFra
                  "neither final_1200s_summary.csv nor cost_success.csv.")
     L.append("")
     return "\n".join(L)
-
-
-def report_cli(args) -> int:
-    """``drake-bpo report RESULTS --out DIR [--paper DIR] [--bootstrap N] [--seed N]``: write the report,
-    print the paths written and Table 1. Errors (missing folder, no runs) raise InputError."""
-    results = Path(args.results)
-    paper = getattr(args, "paper", None)
-    paper = Path(paper) if paper is not None else default_paper_dir()
-    written = write_report(results, Path(args.out), paper_dir=paper, n_boot=int(getattr(args, "bootstrap", 2000)),
-                           seed=int(getattr(args, "seed", 0)))
-    for name, p in written.items():
-        print(f"wrote {p}")
-    print()
-    print(written["table1.md"].read_text())
-    return 0

@@ -39,6 +39,8 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+# scipy.stats (~0.6 s to import) is imported inside the Wilcoxon test, the one function that needs it
+
 Method = Literal["rows", "hierarchical"]
 
 __all__ = [

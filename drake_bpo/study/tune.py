@@ -13,7 +13,7 @@ machines sharing a PostgreSQL URL, adds trials to the same study. The study reco
 a different configuration under the same name.
 
 After every completed trial (and at the end) the best hyperparameters so far are written to
-``<out>/best_<optimizer>.yaml`` in the format :func:`drake_bpo.optimizers.run.load_params` reads
+``<out>/best_<optimizer>.yaml`` in the format :func:`drake_bpo.config.load_params` reads
 (``optimizer``, ``params``, plus provenance keys), so a killed tuning keeps its best so far.
 
 Nothing heavy is imported at module import: Optuna, Drake and the optimizers load on first use.
@@ -25,98 +25,42 @@ import hashlib
 import math
 import os
 import re
-import sys
 import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from drake_bpo.errors import DrakeBpoError
+import yaml
 
+from drake_bpo.errors import DrakeBpoError
+from drake_bpo.files import write_atomic
+from drake_bpo.task_run import solve_task
+
+#: the optimizers with tuned hyperparameters (their schemas' ``tune`` entries)
 TUNABLE = ("ga", "bo", "sgd", "tpe", "cmaes")
 
-# ---- the study's search spaces ----------------------------------------------------------------------
-GA_CROSSOVER = ("single_point", "two_points")
-#: acquisition functions of the study; EIps/PIps (cost-aware, need the evaluation time) only when bo.py has them
-BO_ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge")
-BO_ACQ_FUNCS_TIMED = ("EIps", "PIps")
-BO_INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")
-BO_ASK_STRATEGIES = ("cl_min", "cl_mean", "cl_max", "default")
-BO_ACQ_OPTIMIZERS = ("sampling", "lbfgs", "auto")
 
-
-def _bo_acq_funcs() -> tuple[str, ...]:
-    """The study's acquisition functions that our BO supports (EIps/PIps only if bo.py lists them)."""
-    try:
-        from drake_bpo.optimizers import bo
-    except ImportError:
-        return BO_ACQ_FUNCS
-    supported = getattr(bo, "ACQ_FUNCS", None)
-    if supported is None:
-        return BO_ACQ_FUNCS
-    return tuple(a for a in BO_ACQ_FUNCS + BO_ACQ_FUNCS_TIMED if a in supported)
-
-
+# ---- the search spaces: from each optimizer's schema ---------------------------------------------------
 def search_space(optimizer: str, trial) -> dict[str, Any]:
-    """Sample one hyperparameter set of ``optimizer`` from the study's search space (define-by-run).
+    """Sample one hyperparameter set of ``optimizer`` from its search space (define-by-run).
 
-    ``trial`` is an Optuna trial (``optuna.Trial`` or ``optuna.trial.FixedTrial``). Returns the
-    optimizer's own hyperparameter names and values (what ``make_optimizer`` takes); the Optuna
-    parameter names are the same except for Adam's ``one_minus_beta1``/``one_minus_beta2``
-    (β = 1 − that, so β ∈ [0, 1 − 1e-5]). Conditional parameters are sampled only when they apply:
-    BO's ``kappa`` for LCB, ``xi`` for EI/PI(s), ``batch_size`` unless ``ask_strategy`` is default;
-    GA's ``num_parents_mating`` ≤ ``population_size`` and ``keep_parents`` ≤ ``num_parents_mating``.
-    TPE and CMA-ES were not in the study; their spaces are ours: TPE's ``n_startup_trials`` in
-    [1, 100] (log) and ``multivariate``; CMA-ES's ``sigma0`` in [0.02, 0.5] of the width (log) and
-    ``population_size`` in [4, 64] (log; ``inc_popsize`` stays 2, IPOP).
+    The space is the optimizer's schema (``drake_bpo.optimizers.schema``: each parameter's ``Tune``;
+    the README's hyperparameter table lists them): the study's spaces for GA, BO and SGD, ours for TPE
+    and CMA-ES. ``trial`` is an Optuna trial (``optuna.Trial`` or ``optuna.trial.FixedTrial``).
+    Returns the optimizer's own hyperparameter names and values (what ``make_optimizer`` takes); the
+    Optuna parameter names are the same except where the schema maps them (Adam's
+    ``one_minus_beta1``/``one_minus_beta2``: β = 1 − that, so β ∈ [0, 1 − 1e-5]). Conditional
+    parameters are sampled only when they apply (BO's ``kappa`` for LCB, ``xi`` for EI/PI(s),
+    ``batch_size`` unless ``ask_strategy`` is default), bounds taken from other parameters after those
+    (GA's ``num_parents_mating`` ≤ ``population_size``, ``keep_parents`` ≤ ``num_parents_mating``).
     """
-    if optimizer == "ga":
-        population_size = trial.suggest_int("population_size", 5, 50)
-        num_parents_mating = trial.suggest_int("num_parents_mating", 1, population_size)
-        return {
-            "population_size": population_size,
-            "num_parents_mating": num_parents_mating,
-            "num_generations": trial.suggest_int("num_generations", 10, 400),
-            "mutation_probability": trial.suggest_float("mutation_probability", 0.005, 0.3),
-            "crossover_type": trial.suggest_categorical("crossover_type", GA_CROSSOVER),
-            "keep_elitism": trial.suggest_int("keep_elitism", 1, 5),
-            "keep_parents": trial.suggest_int("keep_parents", -1, num_parents_mating),
-        }
-    if optimizer == "bo":
-        acq_func = trial.suggest_categorical("acq_func", _bo_acq_funcs())
-        params: dict[str, Any] = {"acq_func": acq_func}
-        if acq_func == "LCB":
-            params["kappa"] = trial.suggest_float("kappa", 1.5, 2.5)
-        if acq_func in ("EI", "PI", "EIps", "PIps"):
-            params["xi"] = trial.suggest_float("xi", 1e-4, 1e-1)
-        params["n_initial_points"] = trial.suggest_int("n_initial_points", 5, 100)
-        params["initial_point_generator"] = trial.suggest_categorical("initial_point_generator",
-                                                                      BO_INITIAL_POINT_GENERATORS)
-        params["ask_strategy"] = trial.suggest_categorical("ask_strategy", BO_ASK_STRATEGIES)
-        if params["ask_strategy"] != "default":
-            params["batch_size"] = trial.suggest_int("batch_size", 2, 50)
-        params["acq_optimizer"] = trial.suggest_categorical("acq_optimizer", BO_ACQ_OPTIMIZERS)
-        return params
-    if optimizer == "sgd":
-        return {
-            "lr": trial.suggest_float("lr", 1e-5, 1.0, log=True),
-            "beta1": 1.0 - trial.suggest_float("one_minus_beta1", 1e-5, 1.0, log=True),
-            "beta2": 1.0 - trial.suggest_float("one_minus_beta2", 1e-5, 1.0, log=True),
-            "local_ik_iter": trial.suggest_int("local_ik_iter", 1, 1000, log=True),
-            "local_opt_steps": trial.suggest_int("local_opt_steps", 1, 1000, log=True),
-        }
-    if optimizer == "tpe":  # not in the study: Optuna's TPE as a base-pose optimizer
-        return {
-            "n_startup_trials": trial.suggest_int("n_startup_trials", 1, 100, log=True),
-            "multivariate": trial.suggest_categorical("multivariate", (False, True)),
-        }
-    if optimizer == "cmaes":  # not in the study; the library's default population (7 or 9) lies inside
-        return {
-            "sigma0": trial.suggest_float("sigma0", 0.02, 0.5, log=True),
-            "population_size": trial.suggest_int("population_size", 4, 64, log=True),
-        }
-    raise ValueError(f"no search space for optimizer {optimizer!r}; tunable: {list(TUNABLE)}")
+    from drake_bpo.optimizers.base import optimizer_class
+    from drake_bpo.optimizers.schema import suggest
+
+    if optimizer not in TUNABLE:
+        raise ValueError(f"no search space for optimizer {optimizer!r}; tunable: {list(TUNABLE)}")
+    return suggest(optimizer, optimizer_class(optimizer).schema, trial)
 
 
 # ---- evaluating one hyperparameter set on one task ------------------------------------------------------
@@ -157,11 +101,6 @@ def task_solver(path: Path, failure_cost: float):
     return _SOLVERS[key]
 
 
-def clear_solver_cache() -> None:
-    """Forget the task solvers built so far (frees their scenes)."""
-    _SOLVERS.clear()
-
-
 class SolveEvaluator:
     """The real evaluation: one ``solve_task`` run of the optimizer on a task with the given
     hyperparameters, its budget ``budget_s`` [s] of CPU time.
@@ -175,8 +114,6 @@ class SolveEvaluator:
         self.budget_s, self.failure_cost, self.seed = float(budget_s), float(failure_cost), int(seed)
 
     def __call__(self, path: Path, params: dict) -> TaskScore:
-        from drake_bpo.optimizers.run import solve_task
-
         task, solver = task_solver(path, self.failure_cost)
         result, _ = solve_task(task, self.optimizer, self.space, self.budget_s, self.seed,
                                failure_cost=self.failure_cost, params=params, solver=solver)
@@ -251,7 +188,6 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
     reads: ``optimizer``, ``params``, then the study name, best value [s], trial counts and the
     provenance given. Returns the path, or None when the study has no completed trial yet."""
     import optuna
-    import yaml
 
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -276,13 +212,8 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
     header = (f"# drake_bpo tune: best {optimizer} hyperparameters of study {study.study_name!r}\n"
               f"# objective: mean best cost [s] over {len(data.get('tasks', [])) or '?'} tasks "
               f"(cycle time, failure cost on failure); lower is better\n"
-              f"# read with drake_bpo.optimizers.run.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(header + yaml.safe_dump(data, sort_keys=False, default_flow_style=False))
-    os.replace(tmp, path)
-    return path
+              f"# read with drake_bpo.config.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
+    return write_atomic(path, header + yaml.safe_dump(data, sort_keys=False, default_flow_style=False))
 
 
 def _check_config(study, config: dict[str, Any]) -> None:
@@ -405,38 +336,3 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
     study.optimize(objective, n_trials=int(trials), callbacks=[export], gc_after_trial=False)
     export_best(study, optimizer, yaml_path, provenance)
     return study
-
-
-def tune_cli(args) -> int:
-    """``drake-bpo tune``: see ``drake-bpo tune --help``."""
-    import optuna
-
-    if args.trials < 1:
-        print(f"drake-bpo tune: error: --trials must be at least 1, got {args.trials}", file=sys.stderr)
-        return 2
-    from drake_bpo.optimizers.run import usage_problem
-
-    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
-    if problem:
-        print(f"drake-bpo tune: error: {problem}", file=sys.stderr)
-        return 2
-    from drake_bpo.study.runner import expand_tasks
-
-    tasks = expand_tasks(args.tasks)  # raises InputError naming an item that matches nothing
-    print(f"tuning {args.optimizer} on {len(tasks)} tasks ({args.space}, {args.budget:g} s CPU per task, "
-          f"failure cost {args.failure_cost:g} s): {args.trials} trials")
-    study = tune(args.optimizer, tasks, trials=args.trials, budget_s=args.budget, space=args.space,
-                 failure_cost=args.failure_cost, storage=args.storage, study_name=args.study_name,
-                 seed=args.seed, out_dir=args.out)
-    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-    print(f"study {study.study_name!r}: {len(study.trials)} trials, {len(complete)} complete")
-    if not complete:
-        print("no completed trial: nothing exported", file=sys.stderr)
-        return 1
-    best = study.best_trial
-    print(f"best value {best.value:.3f} s (mean best cost, trial {best.number}, "
-          f"success rate {best.user_attrs.get('success_rate', float('nan')):.3f})")
-    for k, v in best_params(study, args.optimizer).items():
-        print(f"  {k}: {v}")
-    print(f"wrote {Path(args.out) / f'best_{args.optimizer}.yaml'}")
-    return 0

@@ -1,5 +1,9 @@
 """The ``drake-bpo`` command line: parsing and printing only; the work lives in the library modules.
 
+This package holds the parser and the small commands (``inspect``, ``robot``, ``prepare``, ``evaluate``,
+``validate``, ``robustness``); ``solve``, ``bench``, ``tune``, ``report`` and ``view`` have a file each
+here, ``common.py`` what they share.
+
 Every command turns drake_bpo's own errors into one line on stderr and exit status 1; usage errors exit
 with status 2 (argparse). Drake's exceptions never reach the user as a traceback. Machine-readable output
 (``--json``) goes to stdout alone; messages go to stderr. SIGTERM (a batch scheduler, ``docker stop``)
@@ -17,7 +21,18 @@ import signal
 import sys
 from pathlib import Path
 
-from drake_bpo.errors import DrakeBpoError
+from drake_bpo.cli.bench import bench_cli
+from drake_bpo.cli.common import robot_of, usage_problem
+from drake_bpo.cli.report import report_cli
+from drake_bpo.cli.solve import solve_cli
+from drake_bpo.cli.tune import tune_cli
+from drake_bpo.cli.view import page_cli, view_cli
+from drake_bpo.console import say
+from drake_bpo.errors import DrakeBpoError, InputError
+from drake_bpo.study.runner import expand_tasks
+
+# the library modules that load Drake or numpy are imported inside the commands that use them, so that
+# importing the CLI (``drake-bpo --help``, a usage error) stays light
 
 
 def _default_task() -> Path:
@@ -30,8 +45,6 @@ def _default_task() -> Path:
 def cmd_inspect(args: argparse.Namespace) -> int:
     from drake_bpo.robot import Robot
     from drake_bpo.task import load_task
-
-    from drake_bpo.optimizers.run import robot_of
 
     robot = robot_of(args)
     if robot is not None:
@@ -55,7 +68,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 def _reach_report(task, robot) -> str:
     """``inspect --reach``: the reachability precheck of the solver's scene, one line per goal."""
     from drake_bpo.meshes import prepare
-    from drake_bpo.optimizers.run import say
     from drake_bpo.solver import TaskSolver
 
     task.require_supported()
@@ -88,8 +100,6 @@ def cmd_robot(args: argparse.Namespace) -> int:
 # ---- prepare ------------------------------------------------------------------------------------------
 def cmd_prepare(args: argparse.Namespace) -> int:
     from drake_bpo.meshes import prepare
-    from drake_bpo.optimizers.run import say
-    from drake_bpo.study.runner import expand_tasks
     from drake_bpo.task import load_task
 
     failed = 0
@@ -111,8 +121,6 @@ def cmd_prepare(args: argparse.Namespace) -> int:
 def _base_pose(values: list[float]):
     from drake_bpo.space import pose_from_xyz_rotvec
 
-    import math
-
     if len(values) not in (3, 6):
         raise SystemExit("drake-bpo: error: --base takes 3 numbers (x y z in m) or 6 (x y z rx ry rz, "
                          f"axis-angle in rad), but got {len(values)}")
@@ -122,10 +130,10 @@ def _base_pose(values: list[float]):
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from drake_bpo.meshes import prepare
+    from drake_bpo.solution import load_solution, write_solution
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
-
-    from drake_bpo.optimizers.run import usage_problem
 
     problem = usage_problem(failure_cost=args.failure_cost)
     if args.out is not None and Path(args.out).exists() and not args.overwrite:
@@ -134,17 +142,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"drake-bpo evaluate: error: {problem}", file=sys.stderr)
         return 2
     task = load_task(args.task)
-    from drake_bpo.meshes import prepare
-    from drake_bpo.optimizers.run import say
-
     prepare(task, say=say)
-    from drake_bpo.optimizers.run import robot_of
-
     solver = TaskSolver(task, robot_of(args), options=SolverOptions(failure_cost=args.failure_cost,
                                                                      goal_order=args.goal_order))
     if args.base_of is not None:
-        from drake_bpo.solution import load_solution
-
         X_WB = load_solution(args.base_of).X_WB
     else:
         X_WB = _base_pose(args.base)
@@ -154,8 +155,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         print(result.report())
     if args.out and result.success:
-        from drake_bpo.solution import write_solution
-
         try:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             write_solution(result.to_solution(solver), args.out)
@@ -170,16 +169,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 # ---- validate -----------------------------------------------------------------------------------------
 def cmd_validate(args: argparse.Namespace) -> int:
+    from drake_bpo.scene import DEFAULT_MARGIN
     from drake_bpo.solution import load_solution
     from drake_bpo.task import load_task
     from drake_bpo.validate import validate
 
     task = load_task(args.task)
     solution = load_solution(args.solution)
-    from drake_bpo.scene import DEFAULT_MARGIN
-
-    from drake_bpo.optimizers.run import robot_of
-
     report = validate(task, solution, margin=DEFAULT_MARGIN if args.margin is None else args.margin,
                       robot=robot_of(args))
     print(report.text())
@@ -188,9 +184,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 # ---- robustness ---------------------------------------------------------------------------------------
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from drake_bpo.errors import InputError
     from drake_bpo.meshes import prepare
-    from drake_bpo.optimizers.run import say
     from drake_bpo.placements import robustness, robustness_text
     from drake_bpo.solution import load_solution
     from drake_bpo.solver import SolverOptions, TaskSolver
@@ -203,8 +197,6 @@ def cmd_robustness(args: argparse.Namespace) -> int:
                                                   f"{args.task} is task {task.id!r}")
     task.require_supported()
     prepare(task, say=say)
-    from drake_bpo.optimizers.run import robot_of
-
     solver = TaskSolver(task, robot_of(args), options=SolverOptions(goal_order=args.goal_order))
     rob = robustness(task, solution, solver, samples=args.samples, position_error=args.position_error,
                      angle_error=args.angle_error, seed=args.seed, margin=args.margin)
@@ -220,37 +212,25 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 # ---- solve --------------------------------------------------------------------------------------------
 def cmd_solve(args: argparse.Namespace) -> int:
-    from drake_bpo.optimizers.run import solve_cli
-
     return solve_cli(args)
 
 
-# ---- studies and views: the work lives in drake_bpo.study and drake_bpo.viz ------------------------------
+# ---- studies and views: one file each in drake_bpo/cli/, the work in drake_bpo.study and drake_bpo.viz ------
 def cmd_bench(args: argparse.Namespace) -> int:
-    from drake_bpo.study.runner import bench_cli
-
     return bench_cli(args)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from drake_bpo.study.report import report_cli
-
     return report_cli(args)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from drake_bpo.study.tune import tune_cli
-
     return tune_cli(args)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
     if args.task.is_dir():  # a solve output folder: its report page
-        from drake_bpo.report_page import report_cli
-
-        return report_cli(args)
-    from drake_bpo.viz import view_cli
-
+        return page_cli(args)
     return view_cli(args)
 
 
@@ -534,7 +514,3 @@ def main(argv: list[str] | None = None) -> int:
         return 141
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

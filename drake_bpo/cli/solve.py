@@ -1,0 +1,178 @@
+"""``drake-bpo solve``: one optimizer on one task (``drake_bpo.task_run``), then the placements an
+integrator acts on (``drake_bpo.placements``), printed and written to the output folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+from drake_bpo.cli.common import robot_arguments, robot_of, say, usage_error, usage_problem
+from drake_bpo.config import load_params, load_solver_settings
+from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
+
+# the modules that load Drake or numpy are imported inside the functions: the CLI imports light
+
+#: the files ``solve`` writes into its output folder
+SOLVE_FILES = ("solution.json", "trace.csv", "run.json")
+
+
+def default_solve_folder(task: Path, optimizer: str, space: str, seed: int) -> Path:
+    """``out/solve/<task file stem>-<optimizer>-<space>-s<seed>``: one folder per task and run setting."""
+    return Path("out") / "solve" / f"{Path(task).stem}-{optimizer}-{space}-s{seed}"
+
+
+def output_folder(given: Path | None, default: Path, *, overwrite: bool = False) -> Path | str:
+    """The folder ``solve`` writes into, created; or the reason it cannot be used (a str).
+
+    An explicit folder (``given``) that holds the results of an earlier run is refused unless
+    ``overwrite``; the default folder gets a free ``-2``, ``-3``, … suffix instead, so no run destroys
+    the results of another."""
+    def taken(p: Path) -> bool:
+        return p.is_dir() and any((p / f).exists() for f in SOLVE_FILES)
+
+    if given is None:
+        out, k = default, 2
+        while taken(out) and not overwrite:
+            out, k = default.with_name(f"{default.name}-{k}"), k + 1
+    else:
+        out = Path(given)
+        if out.exists() and not out.is_dir():
+            return f"--out {out}: is a file, not a folder"
+        if taken(out) and not overwrite:
+            held = ", ".join(f for f in SOLVE_FILES if (out / f).exists())
+            return f"--out {out}: holds the results of an earlier run ({held}); choose another folder or add --overwrite"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        return f"--out {out}: cannot create the folder: {e.strerror or e}"
+    return out
+
+
+def solve_cli(args) -> int:
+    """``drake-bpo solve``: see ``drake-bpo solve --help``."""
+    from drake_bpo.optimizers.base import optimizer_names
+    from drake_bpo.task import load_task
+
+    names = optimizer_names()
+    prog = "drake-bpo solve"
+    if args.optimizer not in names:
+        return usage_error(prog, f"unknown optimizer {args.optimizer!r}; choose one of {names}")
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    if problem:
+        return usage_error(prog, problem)
+    if args.task is None:
+        from drake_bpo.generate import example_task_path
+
+        args.task = example_task_path()
+    task = load_task(args.task)
+    task.require_supported()
+    params = load_params(args.params, args.optimizer)
+    solver_settings = load_solver_settings(args.params)
+    out = output_folder(args.out, default_solve_folder(args.task, args.optimizer, args.space, args.seed),
+                        overwrite=args.overwrite)
+    if isinstance(out, str):
+        return usage_error(prog, out)
+    progress = (not args.no_progress) and sys.stderr.isatty()
+    objective = robust_settings(args)
+    print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
+          f"budget {args.budget:g} s CPU, seed {args.seed}, objective {args.objective}")
+    notes = f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU"
+    run = run_task(task, out, args.optimizer, args.space, args.budget, args.seed, notes=notes,
+                   failure_cost=args.failure_cost, params=params, progress=progress, goal_order=args.goal_order,
+                   quiet=args.no_progress, objective=objective, precheck=not args.no_precheck, robot=robot_of(args),
+                   solver_settings=solver_settings)
+    result, solver = run.result, run.solver
+    robot_args = robot_arguments(args)
+    summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
+                               "goal_order": args.goal_order,
+                               "space": args.space, "seed": args.seed, "budget_s": args.budget,
+                               "params": params, **({"solver": solver_settings} if solver_settings else {}),
+                               "evaluations": len(result.trace), "stopped": result.stopped,
+                               "cpu_s": result.cpu_time, "success": result.success,
+                               "objective": args.objective,
+                               "robust_objective": objective.to_json() if objective else None,
+                               **({"robot": robot_args} if robot_args else {})}
+    if result.stopped == "interrupted":
+        print("interrupted: keeping the best so far", file=sys.stderr)
+    if result.stopped == "unreachable":
+        summary["unreachable"] = run.unreachable
+        write_run_json(out, summary)
+        for line in run.unreachable:
+            print(f"{prog}: {args.task}: {line}", file=sys.stderr)
+        print(f"{prog}: nothing to search: no base pose can reach every goal (the reachability precheck, "
+              f"{solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
+        return 1
+    if not result.success:
+        write_run_json(out, summary)
+        print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
+              f"trace in {out / TRACE_FILE}", file=sys.stderr)
+        return 1
+    best, report, figures = result.best, run.report, run.summary(args.failure_cost)
+    summary.update({"best_cost_s": figures["best_cost"], "best_score_s": figures["best_score"],
+                    "best_eval": figures["best_eval"], "best_cpu_s": figures["best_cpu_s"],
+                    "first_success_cpu_s": figures["first_success_cpu_s"], "base_params": figures["best_params"],
+                    "valid": report.valid, "invalid_reasons": report.reasons})
+    xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
+    score = f" (score {best.objective:.3f} s)" if args.objective != "plain" else ""
+    print(f"best cycle time {best.cost:.3f} s{score}, found at evaluation {figures['best_eval'] + 1} of "
+          f"{len(result.trace)} after {figures['best_cpu_s']:.1f} s CPU; base at ({xyz}) m")
+    print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
+          f"validator: {'valid' if report.valid else 'INVALID'}")
+    placements = solve_placements(args, task, solver, result, best, run.solution, report, out, notes)
+    summary.update(placements)
+    write_run_json(out, summary)
+    extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
+    print(f"wrote {out / SOLUTION_FILE}{extra}, {out / TRACE_FILE}, {out / 'run.json'}")
+    if getattr(args, "report", False):  # solve --report: the report page, from the files just written
+        from drake_bpo.report_page import write_report
+
+        print(f"wrote {write_report(out, task=task)}")
+    return 0 if report.valid else 1
+
+
+def write_run_json(out: Path, summary: dict[str, Any]) -> None:
+    """``run.json``: the run's settings and figures (atomically: a killed solve never leaves half a file)."""
+    from drake_bpo.jsonio import write_json_atomic
+
+    write_json_atomic(out / "run.json", summary)
+
+
+def robust_settings(args):
+    """The robust objective's settings of ``solve``'s arguments, None for ``--objective plain``."""
+    from drake_bpo.placements import RobustSettings
+
+    if args.objective == "plain":
+        return None
+    return RobustSettings(probes=args.robust_probes, penalty_s=args.robust_penalty,
+                          position_error_m=args.position_error, angle_error_deg=args.angle_error,
+                          seed=args.robust_seed)
+
+
+def solve_placements(args, task, solver, result, best, solution, report, out: Path, notes: str) -> dict[str, Any]:
+    """``solve``'s placements (after the budget): the ``--top`` distinct best bases of the trace, the
+    alternatives' solutions written and validated, the robustness of each; printed as a table, returned
+    as run.json's ``placements`` and ``top`` keys."""
+    from drake_bpo.placements import (RobustnessSettings, TopSettings, alternatives, distinct_top, placement_of,
+                                      placements_table, robustness)
+    from drake_bpo.space import make_space
+
+    top = TopSettings(args.top, args.top_distance, args.top_angle)
+    rows = distinct_top(result.trace, args.space, top.k, top.distance_m, top.angle_deg)
+    first = placement_of(1, rows[0], best.X_WB, best.cost, best.cost)
+    first.solution, first.valid, first.invalid_reasons = "solution.json", report.valid, list(report.reasons)
+    found = [(first, solution)] + alternatives(task, solver, make_space(args.space, task), rows[1:], best.cost, out,
+                                               notes=notes, computation_time=result.cpu_time, say=say)
+    rob = RobustnessSettings(args.robust_samples, args.position_error, args.angle_error, args.robust_seed,
+                             args.unchanged_margin)
+    if rob.samples:
+        for p, sol in found:
+            if sol is None:
+                continue
+            say(f"robustness of placement {p.rank}: {rob.samples} mounting errors ...")
+            p.robustness = robustness(task, sol, solver, samples=rob.samples, position_error=rob.position_error_m,
+                                      angle_error=rob.angle_error_deg, seed=rob.seed, margin=rob.margin_m)
+    placements = [p for p, _ in found]
+    print(placements_table(placements, top, args.space))
+    return {"placements": [p.to_json() for p in placements],
+            "top": {"k": top.k, "found": len(placements), "distance_m": top.distance_m, "angle_deg": top.angle_deg}}

@@ -1,0 +1,42 @@
+"""``drake-bpo tune``: Optuna tuning of one optimizer's hyperparameters (``drake_bpo.study.tune``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from drake_bpo.cli.common import usage_error, usage_problem
+from drake_bpo.study.grid import expand_tasks
+from drake_bpo.study.tune import best_params, tune
+
+# Optuna is imported inside tune_cli: importing the CLI stays light
+
+
+def tune_cli(args) -> int:
+    """``drake-bpo tune``: see ``drake-bpo tune --help``."""
+    import optuna
+
+    prog = "drake-bpo tune"
+    if args.trials < 1:
+        return usage_error(prog, f"--trials must be at least 1, got {args.trials}")
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    if problem:
+        return usage_error(prog, problem)
+    tasks = expand_tasks(args.tasks)  # raises InputError naming an item that matches nothing
+    print(f"tuning {args.optimizer} on {len(tasks)} tasks ({args.space}, {args.budget:g} s CPU per task, "
+          f"failure cost {args.failure_cost:g} s): {args.trials} trials")
+    study = tune(args.optimizer, tasks, trials=args.trials, budget_s=args.budget, space=args.space,
+                 failure_cost=args.failure_cost, storage=args.storage, study_name=args.study_name,
+                 seed=args.seed, out_dir=args.out)
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    print(f"study {study.study_name!r}: {len(study.trials)} trials, {len(complete)} complete")
+    if not complete:
+        print("no completed trial: nothing exported", file=sys.stderr)
+        return 1
+    best = study.best_trial
+    print(f"best value {best.value:.3f} s (mean best cost, trial {best.number}, "
+          f"success rate {best.user_attrs.get('success_rate', float('nan')):.3f})")
+    for k, v in best_params(study, args.optimizer).items():
+        print(f"  {k}: {v}")
+    print(f"wrote {Path(args.out) / f'best_{args.optimizer}.yaml'}")
+    return 0

@@ -1,0 +1,64 @@
+"""``drake-bpo view``: a task, a solution or a base in Meshcat or a static HTML page (``drake_bpo.viz``), or
+the report page of a ``solve`` folder (``drake_bpo.report_page``)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from drake_bpo.cli.common import robot_of
+
+# the viewer and the task and solution modules (Drake, numpy) are imported inside the functions: importing
+# the CLI stays light
+
+
+def view_cli(args: Any) -> int:
+    """``drake-bpo view``: see ``drake-bpo view --help``."""
+    from drake_bpo.solution import load_solution
+    from drake_bpo.task import load_task
+    from drake_bpo.viz import Viewer, as_pose, check_solution, new_meshcat, write_html
+
+    task = load_task(args.task)
+    robot = robot_of(args)
+    solution = load_solution(args.solution) if args.solution is not None else None
+    if solution is not None:
+        check_solution(task, solution, args.solution)
+    X_WB = as_pose(args.base) if args.base is not None else None
+    if X_WB is not None and not task.base.contains(X_WB):
+        print("note: this base pose is outside the task's basePlacement")
+    if args.html is not None:
+        path = write_html(task, solution, args.html, X_WB, port=args.port if args.port is not None else 0, spec=robot)
+        print(f"wrote {path}")
+        return 0
+    viewer = Viewer(task, meshcat=new_meshcat(args.port), spec=robot)
+    print(f"Meshcat: {viewer.url}")
+    if X_WB is not None:
+        viewer.show_base(X_WB)
+    elif solution is not None:
+        viewer.show_solution(solution, file=args.solution)
+        print(f"playing the solution: cycle time {solution.cost:.2f} s")
+    if args.no_wait:
+        return 0
+    print("serving; press Ctrl-C to stop", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        print()
+    return 0
+
+
+def page_cli(args: Any) -> int:
+    """``drake-bpo view FOLDER [--html PATH]``: write the report page of a solve output folder."""
+    from drake_bpo.report_page import write_report
+
+    extra = [name for name, given in (("SOLUTION", args.solution is not None), ("--base", args.base is not None))
+             if given]
+    if extra:
+        print(f"drake-bpo view: error: {args.task} is a folder (a solve output): its report page takes no "
+              f"{' or '.join(extra)}", file=sys.stderr)
+        return 2
+    path = write_report(args.task, args.html, port=args.port if args.port is not None else 0)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,197 @@
+"""One optimizer run on one task, the one way every command does it (``solve``, ``bench``, ``tune``).
+
+:func:`solve_task` builds the task solver (or reuses one), the space and the optimizer, runs the loop of
+``drake_bpo.optimizers.base.run`` within a CPU-time budget and writes the trace as it grows.
+:func:`run_task` does that into a run folder and then, on success, writes the best solution
+(``solution.json``, CoBRA format) and validates it from scratch; its :class:`TaskRun` holds the one
+summary of the run that both ``solve``'s ``run.json`` and the benchmark's records are made of — so
+"best", "first success" and "valid" mean the same everywhere:
+
+- the best evaluation is the best by the optimizer's objective (any success beats every failure, then
+  the lower score; ``drake_bpo.optimizers.base.better``), the same one the run loop keeps;
+- the first success is the first successful evaluation of the trace;
+- valid is the validator's verdict on the written solution.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from drake_bpo.config import solver_options
+from drake_bpo.console import say
+
+# the optimizers, the solver and the validator (Drake, numpy) and tqdm are imported inside the functions:
+# importing this module (the CLI and the benchmark's driver do) stays light
+
+#: the files a run writes into its folder
+TRACE_FILE, SOLUTION_FILE = "trace.csv", "solution.json"
+
+
+class TraceWriter:
+    """Appends trace rows to a CSV file as they come (so a killed run keeps what it did)."""
+
+    def __init__(self, path: Path):
+        from drake_bpo.optimizers.base import TRACE_COLUMNS
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(path, "w", newline="")
+        self._writer = csv.DictWriter(self._fh, fieldnames=list(TRACE_COLUMNS))
+        self._writer.writeheader()
+
+    def __call__(self, row: dict) -> None:
+        self._writer.writerow({**row, "params": " ".join(f"{v:.9g}" for v in row["params"])})
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
+               params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
+               goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True, robot=None,
+               solver_settings: dict | None = None):
+    """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
+    solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
+    progress lines from building a large scene either; ``objective``: None for the cycle time, or
+    :class:`~drake_bpo.placements.RobustSettings` for the robust objective (the run loop then sees
+    :class:`~drake_bpo.placements.RobustObjective`; the TaskSolver returned is the plain one it wraps);
+    ``precheck``: when the reachability precheck (``drake_bpo.reachability``) finds a goal no base can
+    reach, return at once, with no evaluation and ``stopped == "unreachable"`` (``solver.precheck``
+    says why); False searches anyway (every base then fails at the reach stage unless the solver's
+    options turn the check off); ``robot``: a robot description (a URDF robot of
+    ``drake_bpo.urdf_robot``), default the study's modular robot; ``solver_settings``: further
+    ``SolverOptions`` from a params file's ``solver:`` mapping (``drake_bpo.config``)."""
+    from drake_bpo.optimizers.base import Budget, RunResult, make_optimizer, optimizer_names, run
+    from drake_bpo.solver import TaskSolver
+    from drake_bpo.space import make_space
+
+    optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
+    if solver is None:  # decompose new mesh obstacles before the budget starts (see meshes.prepare)
+        from drake_bpo.meshes import prepare
+
+        prepare(task, say=None if quiet else say)
+    budget = Budget(budget_s)  # the budget covers building the scene (from the mesh cache) too
+    if solver is None:
+        options = solver_options(solver_settings, failure_cost=failure_cost, goal_order=goal_order,
+                                 precheck=precheck)
+        solver = TaskSolver(task, robot, options=options, progress=False if quiet else None)
+    if precheck and solver.precheck is not None and not solver.precheck.feasible:
+        return RunResult(optimizer, space_name, seed, None, None, [], budget.used(), "unreachable"), solver
+    evaluator = solver
+    if objective is not None:
+        from drake_bpo.placements import RobustObjective
+
+        evaluator = RobustObjective(solver, objective)
+    space = make_space(space_name, task)
+    opt = make_optimizer(optimizer, space, seed, solver.kinematics, **(params or {}))
+    callbacks = []
+    writer = TraceWriter(trace_path) if trace_path else None
+    if writer:
+        callbacks.append(writer)
+    bar = _ProgressBar(optimizer, space_name, budget_s, failure_cost) if progress else None
+    if bar is not None:
+        callbacks.append(bar.tick)
+    try:
+        result = run(opt, evaluator, budget, on_eval=lambda row: [cb(row) for cb in callbacks])
+    finally:
+        if writer:
+            writer.close()
+        if bar is not None:
+            bar.close()
+        opt.close()
+    return result, solver
+
+
+class _ProgressBar:
+    """A tqdm bar over the CPU budget, with the evaluations and the best so far."""
+
+    def __init__(self, optimizer: str, space_name: str, budget_s: float, failure_cost: float):
+        from tqdm import tqdm
+
+        self.failure_cost = failure_cost
+        self.bar = tqdm(total=round(budget_s, 1), unit="s CPU", desc=f"{optimizer}/{space_name}",
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s CPU "
+                                   "[{elapsed}<{remaining}] {postfix}")
+
+    def tick(self, row: dict) -> None:
+        self.bar.n = min(round(row["cpu_time"], 1), self.bar.total)
+        best = row["best_cost"]
+        self.bar.set_postfix_str(f"evals {row['eval'] + 1}, best {best:.2f} s"
+                                 + ("" if best < self.failure_cost else " (no success yet)"))
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+@dataclass
+class TaskRun:
+    """What one run of :func:`run_task` produced.
+
+    Attributes:
+        result: the optimizer run (``drake_bpo.optimizers.base.RunResult``: best Result, trace, CPU, stop).
+        solver: the task solver it used.
+        solution: the best solution (written to the run folder), on success.
+        report: the validator's report on ``solution``.
+        unreachable: on ``stopped == "unreachable"``, the precheck's sentence per goal no base can reach.
+    """
+
+    result: Any
+    solver: Any
+    solution: Any = None
+    report: Any = None
+    unreachable: list[str] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.result.success
+
+    def summary(self, failure_cost: float) -> dict[str, Any]:
+        """The run's figures, the same for ``solve`` and ``bench``: ``success``, ``stopped``,
+        ``n_evals``, ``cpu_s`` [s], ``best_cost`` [s] (the best's cycle time; the failure cost without
+        a success), ``best_score`` [s] (what the optimizer minimized), ``best_eval``, ``best_cpu_s``
+        [s], ``best_params`` (the best's parameter vector), ``first_success_cpu_s`` [s] (NaN without a
+        success), ``valid`` (None without a solution) and ``invalid_reasons``."""
+        from drake_bpo.optimizers.base import best_row as best_row_of
+
+        res = self.result
+        trace = res.trace
+        first = next((r for r in trace if r["success"]), None)
+        best_row = best_row_of(trace, key="score")
+        out: dict[str, Any] = {
+            "success": res.success, "stopped": res.stopped, "n_evals": len(trace), "cpu_s": res.cpu_time,
+            "best_cost": float(res.best.cost) if res.success else float(failure_cost),
+            "best_score": float(res.best.objective) if res.best is not None else float(failure_cost),
+            "best_eval": None if best_row is None else int(best_row["eval"]),
+            "best_cpu_s": math.nan if best_row is None else float(best_row["cpu_time"]),
+            "best_params": None if res.best_params is None else [float(v) for v in res.best_params],
+            "first_success_cpu_s": math.nan if first is None else float(first["cpu_time"]),
+            "valid": None if self.report is None else bool(self.report.valid),
+            "invalid_reasons": [] if self.report is None else list(self.report.reasons),
+        }
+        return out
+
+
+def run_task(task, folder: Path, optimizer: str, space_name: str, budget_s: float, seed: int, *,
+             notes: str | None = None, **kwargs: Any) -> TaskRun:
+    """:func:`solve_task` with its trace at ``folder/trace.csv``, then, on success, the best solution
+    written to ``folder/solution.json`` (its ``computation_time`` the run's CPU seconds, its notes
+    ``notes`` or what ran) and validated from scratch. ``kwargs`` are :func:`solve_task`'s."""
+    from drake_bpo.solution import write_solution
+    from drake_bpo.validate import validate
+
+    folder = Path(folder)
+    result, solver = solve_task(task, optimizer, space_name, budget_s, seed, trace_path=folder / TRACE_FILE,
+                                **kwargs)
+    run = TaskRun(result, solver)
+    if result.stopped == "unreachable":
+        run.unreachable = [g.sentence() for g in solver.precheck.unreachable]
+    if result.success:
+        notes = notes or f"drake_bpo {optimizer} on {space_name}, seed {seed}, budget {budget_s:g} s CPU"
+        run.solution = replace(result.best.to_solution(solver), computation_time=result.cpu_time, notes=notes)
+        write_solution(run.solution, folder / SOLUTION_FILE)
+        run.report = validate(task, run.solution, robot=solver.spec)
+    return run

@@ -1,0 +1,42 @@
+"""One run path: ``solve`` and ``bench`` perform a run the same way (drake_bpo.task_run) and report the same
+figures for it."""
+
+from __future__ import annotations
+
+import math
+
+from drake_bpo.generate import example_task_path
+from drake_bpo.task import load_task
+from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
+
+
+def test_run_task_writes_trace_and_a_validated_solution(tmp_path):
+    task = load_task(example_task_path("simple_1"))
+    run = run_task(task, tmp_path, "random", "xyz", 6.0, 2, failure_cost=20.0)
+    figures = run.summary(20.0)
+    assert (tmp_path / TRACE_FILE).is_file() and figures["n_evals"] == len(run.result.trace) > 0
+    assert figures["success"] == run.result.success
+    if run.success:
+        assert (tmp_path / SOLUTION_FILE).is_file() and figures["valid"] is True
+        best = run.result.trace[figures["best_eval"]]
+        assert best["success"] and best["cost"] == figures["best_cost"] == min(
+            r["cost"] for r in run.result.trace if r["success"])
+        first = next(r for r in run.result.trace if r["success"])
+        assert figures["first_success_cpu_s"] == first["cpu_time"] <= figures["best_cpu_s"]
+    else:
+        assert figures["best_cost"] == 20.0 and math.isnan(figures["first_success_cpu_s"])
+
+
+def test_bench_and_solve_report_the_same_run_alike(tmp_path):
+    """The dummy's one evaluation (no budget race) through ``bench``'s record and through ``run_task``."""
+    from drake_bpo.study.grid import RunSpec
+    from drake_bpo.study.records import run_one
+
+    path = example_task_path("simple_1")
+    rec = run_one(RunSpec(path, "dummy", "xyz", 1, 20.0, 20.0), tmp_path / "bench")
+    run = run_task(load_task(path), tmp_path / "solve", "dummy", "xyz", 20.0, 1, failure_cost=20.0)
+    figures = run.summary(20.0)
+    assert rec["status"] == "ok" and rec["success"] and figures["success"]
+    assert rec["best_cost"] == figures["best_cost"] and rec["best_eval"] == figures["best_eval"] == 0
+    assert rec["valid"] is figures["valid"] is True
+    assert rec["best_params"] == " ".join(f"{v:.9g}" for v in figures["best_params"])
