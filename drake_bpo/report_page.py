@@ -28,7 +28,6 @@ Units: lengths in m, times in s (cycle times and gaps with 3 decimals), rotation
 
 from __future__ import annotations
 
-import csv
 import html
 import io
 import math
@@ -47,6 +46,7 @@ from drake_bpo.placements import Placement
 from drake_bpo.solution import Solution, load_solution
 from drake_bpo.space import pose_from_xyz_rotvec, rotation_to_rotvec
 from drake_bpo.task import Task, load_task
+from drake_bpo.task_run import read_trace
 from drake_bpo.urdf_robot import load_robot
 from drake_bpo.viz import Viewer, check_solution, new_meshcat, write_page
 
@@ -200,36 +200,6 @@ def _single_placement(run: dict, run_json: Path, best: Solution) -> Placement:
                      gap_s=0.0, gap_pct=0.0, solution="solution.json",
                      valid=valid if isinstance(valid, bool) else None,
                      invalid_reasons=[str(r) for r in run.get("invalid_reasons") or []])
-
-
-def read_trace(path: Path) -> list[dict]:
-    """The rows of a solve's trace.csv: ``eval`` (int), ``cpu_time`` [s], ``cost`` [s], ``success``
-    (bool); InputError naming the file, the line and the column when one cannot be read."""
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-    except OSError as e:
-        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
-    out = []
-    for line, row in enumerate(rows, start=2):
-        try:
-            r = {"eval": int(row["eval"]), "cpu_time": float(row["cpu_time"]), "cost": float(row["cost"]),
-                 "success": str(row["success"]).strip().lower() in ("true", "1")}
-        except KeyError as e:
-            raise InputError(path, str(e.args[0]), "column missing") from None
-        except (TypeError, ValueError):
-            bad = next(k for k in ("eval", "cpu_time", "cost") if not _is_number(row.get(k)))
-            raise InputError(path, f"line {line}: {bad}", f"not a number: {row.get(bad)!r}") from None
-        out.append(r)
-    return out
-
-
-def _is_number(text: Any) -> bool:
-    try:
-        float(text)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 # ---- the page ---------------------------------------------------------------------------------------------

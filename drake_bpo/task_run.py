@@ -50,6 +50,58 @@ class TraceWriter:
         self._fh.close()
 
 
+def read_trace(path: Path, *, strict: bool = True) -> list[dict]:
+    """The rows of a trace.csv (:class:`TraceWriter`'s), typed: ``eval`` (int), ``cpu_time`` [s],
+    ``cost`` [s], ``success`` (bool), ``params`` (list of floats), ``score`` [s] (the cost where an
+    older trace has none), ``stage`` and ``reason`` (str).
+
+    ``strict``: InputError naming the file, the line and the column of the first row that cannot be
+    read (a file that cannot be read at all too). Otherwise the rows up to the first unreadable one,
+    which is what a run killed mid-write leaves (a torn last line), and [] for a missing file."""
+    from drake_bpo.errors import InputError
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as e:
+        if not strict:
+            return []
+        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
+    out = []
+    for line, row in enumerate(rows, start=2):
+        try:
+            out.append(_typed_row(row))
+        except KeyError as e:
+            if not strict:
+                break
+            raise InputError(path, str(e.args[0]), "column missing") from None
+        except (TypeError, ValueError, AttributeError):
+            if not strict:
+                break
+            bad = next((k for k in ("eval", "cpu_time", "cost", "score") if not _is_number(row.get(k) or "0")),
+                       "params")
+            raise InputError(path, f"line {line}: {bad}", f"not a number: {row.get(bad)!r}") from None
+    return out
+
+
+def _typed_row(row: dict) -> dict:
+    cost = float(row["cost"])
+    score = row.get("score")
+    return {"eval": int(row["eval"]), "cpu_time": float(row["cpu_time"]), "cost": cost,
+            "success": str(row["success"]).strip().lower() in ("true", "1"),
+            "params": [float(v) for v in (row.get("params") or "").split()],
+            "score": float(score) if score not in (None, "") else cost,
+            "stage": row.get("stage") or "", "reason": row.get("reason") or ""}
+
+
+def _is_number(text) -> bool:
+    try:
+        float(text)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
                params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
                goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True, robot=None,

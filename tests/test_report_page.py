@@ -24,7 +24,8 @@ import pytest
 from drake_bpo.cli import main
 from drake_bpo.errors import InputError
 from drake_bpo.generate import example_task_path
-from drake_bpo.report_page import REPORT_FILE, read_trace, write_report
+from drake_bpo.report_page import REPORT_FILE, write_report
+from drake_bpo.task_run import read_trace
 
 CHROMIUM = Path("/usr/bin/chromium")
 BUDGET = "4"  # s CPU of the solve

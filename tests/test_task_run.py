@@ -40,3 +40,27 @@ def test_bench_and_solve_report_the_same_run_alike(tmp_path):
     assert rec["best_cost"] == figures["best_cost"] and rec["best_eval"] == figures["best_eval"] == 0
     assert rec["valid"] is figures["valid"] is True
     assert rec["best_params"] == " ".join(f"{v:.9g}" for v in figures["best_params"])
+
+
+def test_read_trace_types_the_rows_and_keeps_what_a_killed_run_wrote(tmp_path):
+    import pytest
+
+    from drake_bpo.errors import InputError
+    from drake_bpo.task_run import read_trace
+
+    task = load_task(example_task_path("simple_1"))
+    run = run_task(task, tmp_path, "random", "xyz", 2.0, 3, failure_cost=20.0)
+    rows = read_trace(tmp_path / TRACE_FILE)
+    assert len(rows) == len(run.result.trace)
+    for a, b in zip(rows, run.result.trace):
+        assert (a["eval"], a["success"], a["stage"], a["reason"]) == (b["eval"], b["success"], b["stage"], b["reason"])
+        assert a["cost"] == b["cost"] and a["score"] == b["score"]
+        assert a["params"] == [float(f"{v:.9g}") for v in b["params"]]  # written with 9 significant digits
+    torn = tmp_path / "torn.csv"
+    text = (tmp_path / TRACE_FILE).read_text()
+    torn.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 5])  # the last line cut after 4 characters
+    assert len(read_trace(torn, strict=False)) == len(rows) - 1
+    with pytest.raises(InputError) as err:
+        read_trace(torn)
+    assert str(torn) in str(err.value) and f"line {len(rows) + 1}" in str(err.value)
+    assert read_trace(tmp_path / "missing.csv", strict=False) == []

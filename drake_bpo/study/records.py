@@ -19,7 +19,6 @@ message; it is never raised to the sweep.
 
 from __future__ import annotations
 
-import csv
 import importlib
 import json
 import math
@@ -198,22 +197,6 @@ def _trace_summary(rows: list[dict], failure_cost: float) -> dict[str, Any]:
     return out
 
 
-def _read_trace_rows(path: Path) -> list[dict]:
-    """The rows of a (possibly half-written) trace.csv; a torn last line is dropped."""
-    rows: list[dict] = []
-    try:
-        with open(path, newline="") as fh:
-            for r in csv.DictReader(fh):
-                try:
-                    rows.append({"eval": int(r["eval"]), "cpu_time": float(r["cpu_time"]), "cost": float(r["cost"]),
-                                 "success": r["success"] == "True", "params": r["params"]})
-                except (TypeError, ValueError, KeyError):
-                    break
-    except OSError:
-        pass
-    return rows
-
-
 def failed_record(spec: RunSpec, out_dir: Path, status: str, error: str, *, exitcode: int | None = None,
                    started: str | None = None, wall_s: float = math.nan, local: bool = True) -> dict:
     """The record the runner writes for a run that could not write its own (crashed, timed out); what the
@@ -223,7 +206,9 @@ def failed_record(spec: RunSpec, out_dir: Path, status: str, error: str, *, exit
                 "finished": now_iso(), "wall_s": wall_s})
     if not local:
         rec["hostname"] = None  # the Ray node that ran it is not known here
-    rows = _read_trace_rows(run_dir(out_dir, spec.run_id) / "trace.csv")
+    from drake_bpo.task_run import read_trace
+
+    rows = read_trace(run_dir(out_dir, spec.run_id) / "trace.csv", strict=False)  # a killed run's, so far
     rec.update(_trace_summary(rows, spec.failure_cost))
     rec["stopped"] = status
     return rec
