@@ -160,6 +160,19 @@ def test_wilcoxon_csv(written, results):
     assert "Wilcoxon" in written["report.md"].read_text()
 
 
+def test_wilcoxon_paired_by_task_and_seed(results):
+    ok = _ok_runs(results)
+    cell = ok[(ok.task_set == "simple") & (ok.space == "xyz_rotvec")]
+    w = report.wilcoxon_table(cell, pair_by="task-seed")
+    per_run = cell.pivot_table(index=["task_id", "seed"], columns="optimizer", values="best_cost")
+    assert len(w) == 3
+    for r in w.itertuples():
+        assert r.n_tasks == len(TASKS) * len(SEEDS)  # one pair per task and seed
+        assert r.p_value == pytest.approx(sps.wilcoxon(per_run[r.a], per_run[r.b]).pvalue)
+    with pytest.raises(ValueError, match="pair_by"):
+        report.wilcoxon_table(cell, pair_by="seed")
+
+
 def test_figures_are_real_images(written):
     import matplotlib.image as mpimg
 

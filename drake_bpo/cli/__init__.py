@@ -458,6 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default ../shared/bpo24/paper_results when present)")
     s.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--pair-by", choices=["task", "task-seed"], default="task",
+                   help="Wilcoxon pairs: per task, the mean over seeds (default; the study's), or per task and seed")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")

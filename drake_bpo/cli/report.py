@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def report_cli(args) -> int:
-    """``drake-bpo report RESULTS --out DIR [--paper DIR] [--bootstrap N] [--seed N]``: write the report,
+    """``drake-bpo report RESULTS --out DIR [--paper DIR] [--bootstrap N] [--seed N] [--pair-by P]``: write the report,
     print the paths written and Table 1. Errors (missing folder, no runs) raise InputError."""
     from drake_bpo.study.report import default_paper_dir, write_report
 
@@ -16,7 +16,7 @@ def report_cli(args) -> int:
     paper = getattr(args, "paper", None)
     paper = Path(paper) if paper is not None else default_paper_dir()
     written = write_report(results, Path(args.out), paper_dir=paper, n_boot=int(getattr(args, "bootstrap", 2000)),
-                           seed=int(getattr(args, "seed", 0)))
+                           seed=int(getattr(args, "seed", 0)), pair_by=getattr(args, "pair_by", "task"))
     for name, p in written.items():
         print(f"wrote {p}")
     print()

@@ -239,10 +239,25 @@ def table1_markdown(t1: pd.DataFrame, confidence: float = 0.95) -> str:
     return "\n".join(out)
 
 
-def wilcoxon_table(runs: pd.DataFrame, *, value_col: str = "best_cost", alpha: float = 0.05) -> pd.DataFrame:
-    """Wilcoxon signed-rank tests between every pair of optimizers per set × space, on the per-task mean
-    (over seeds) of ``value_col`` (best cost, s: the failure cost for failed runs); Bonferroni over the
-    pairs of each set × space."""
+#: how the Wilcoxon tests pair runs: by task (the mean over seeds), or by task and seed
+PAIRINGS = ("task", "task-seed")
+
+
+def wilcoxon_table(runs: pd.DataFrame, *, value_col: str = "best_cost", alpha: float = 0.05,
+                   pair_by: str = "task") -> pd.DataFrame:
+    """Wilcoxon signed-rank tests between every pair of optimizers per set × space, on ``value_col``
+    (best cost, s: the failure cost for failed runs) paired by task (``pair_by="task"``: the mean over
+    seeds per task) or by task and seed (``"task-seed"``: one pair per run); Bonferroni over the pairs of
+    each set × space.
+
+    With few tasks the per-task pairing cannot reach significance at all: with n pairs that differ the
+    smallest exact two-sided p is 2/2ⁿ, so 9 tasks and the 21 pairs of seven optimizers give at best
+    0.0039 × 21 = 0.082. Pairing by task and seed multiplies n by the seeds; its pairs share a task, so
+    they are not independent, and a significant result says the optimizers differ on these tasks."""
+    if pair_by not in PAIRINGS:
+        raise ValueError(f"pair_by must be one of {PAIRINGS}, but got {pair_by!r}")
+    if pair_by == "task-seed":
+        runs = runs.assign(task_id=runs["task_id"].astype(str) + " #s" + runs["seed"].astype(str))
     frames = []
     for set_ in _order(runs["task_set"], SET_ORDER):
         for space in _order(runs.loc[runs.task_set == set_, "space"], SPACE_ORDER):
@@ -469,12 +484,14 @@ def plot_fig3(curves: pd.DataFrame, set_: str, space: str, path: Path,
 
 # ---- the report ------------------------------------------------------------------------------------------
 def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str | Path | None = None,
-                 n_boot: int = 2000, seed: int = 0, method: stats.Method = "rows") -> dict[str, Path]:
+                 n_boot: int = 2000, seed: int = 0, method: stats.Method = "rows",
+                 pair_by: str = "task") -> dict[str, Path]:
     """Write the report of a results folder into ``out_dir``; returns {file name: path} of what was written.
 
     ``paper_dir``: the study's paper_results folder to compare with (None: no comparison). ``n_boot``
     bootstrap resamples, ``seed`` their random seed, ``method`` ``rows`` (runs resampled jointly) or
-    ``hierarchical`` (tasks, then seeds within tasks). Runs whose status is not ``ok`` are excluded from
+    ``hierarchical`` (tasks, then seeds within tasks), ``pair_by`` the Wilcoxon tests' pairing (see
+    :func:`wilcoxon_table`). Runs whose status is not ``ok`` are excluded from
     the statistics and listed in report.md."""
     runs_all, evals = read_results(results_dir)
     out = Path(out_dir)
@@ -504,7 +521,7 @@ def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str
     p.write_text(t1_md)
     written[p.name] = p
 
-    w = wilcoxon_table(runs) if len(runs) else wilcoxon_table(runs.iloc[:0])
+    w = wilcoxon_table(runs, pair_by=pair_by) if len(runs) else wilcoxon_table(runs.iloc[:0])
     p = out / "wilcoxon.csv"
     w.to_csv(p, index=False)
     written[p.name] = p
@@ -526,7 +543,8 @@ def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str
         pc.to_csv(p, index=False)
         written[p.name] = p
 
-    md = _report_markdown(Path(results_dir), runs_all, runs, t1_md, w, figs, pc, paper_dir, n_boot, seed, method)
+    md = _report_markdown(Path(results_dir), runs_all, runs, t1_md, w, figs, pc, paper_dir, n_boot, seed, method,
+                          pair_by)
     p = out / "report.md"
     p.write_text(md)
     written[p.name] = p
@@ -534,7 +552,8 @@ def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str
 
 
 def _report_markdown(results_dir: Path, runs_all: pd.DataFrame, runs: pd.DataFrame, t1_md: str, w: pd.DataFrame,
-                     figs: list[Path], pc: pd.DataFrame, paper_dir, n_boot: int, seed: int, method: str) -> str:
+                     figs: list[Path], pc: pd.DataFrame, paper_dir, n_boot: int, seed: int, method: str,
+                     pair_by: str = "task") -> str:
     L = [f"# Benchmark report: `{results_dir}`", ""]
     L += ["## Runs", ""]
     st = runs_all["status"].value_counts()
@@ -578,9 +597,12 @@ def _report_markdown(results_dir: Path, runs_all: pd.DataFrame, runs: pd.DataFra
           "- Highlighted (bold; `*_highlight` in table1.csv): the lowest mean cycle time / highest success rate "
           "of a row when it lies outside the CIs of all other optimizers of the row.",
           "- Wilcoxon signed-rank tests (scipy, two-sided) between every pair of optimizers per set × space, on "
-          "the best cost per task (failure cost for failed runs) averaged over seeds; only tasks both ran are "
-          "paired; zero differences dropped; Bonferroni: p × number of pairs of the set × space, capped at 1; "
-          "significant at 0.05.",
+          + ("the best cost per task (failure cost for failed runs) averaged over seeds; only tasks both ran are "
+             "paired" if pair_by == "task" else
+             "the best cost per run (failure cost for failed runs), paired by task and seed (`--pair-by "
+             "task-seed`: the pairs of one task are not independent)")
+          + "; zero differences dropped; Bonferroni: p × number of pairs of the set × space, capped at 1; "
+          "significant at 0.05. With n differing pairs the smallest attainable p is 2/2^n before the correction.",
           "- Figure 3: per CPU time t, the mean best cycle time over the runs solved by t and the share of runs "
           "solved by t, with bootstrap CI bands over runs; a run keeps its final value after its last "
           "evaluation. `curves.csv` also holds the mean over all runs with the failure cost while unsolved.",
