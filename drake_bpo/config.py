@@ -85,7 +85,29 @@ def load_params(path: Path | None, optimizer: str) -> dict[str, Any]:
     ``{optimizer: X, params: {...}}`` as ``drake-bpo tune`` writes it; checked against the optimizer's
     schema (InputError naming the file and the field). A ``solver:`` key is left to
     :func:`load_solver_settings`."""
-    data = {k: v for k, v in _mapping(path).items() if k != SOLVER_KEY}
+    return _params_of(_hyperparameters(path), path, optimizer)
+
+
+def params_for(path: Path | None, optimizer: str, names: list[str]) -> dict:
+    """The hyperparameters of ``optimizer`` from a file that may hold several optimizers' (``bench``): a
+    file keyed by optimizer name gives the optimizers it does not name their defaults ({}); a
+    ``{optimizer: X, params: {...}}`` file applies to X only; a flat mapping applies to every optimizer."""
+    data = _hyperparameters(path)
+    if isinstance(data.get("params"), dict) and "optimizer" in data and data["optimizer"] != optimizer:
+        return {}
+    keyed = any(k in names and isinstance(v, dict) for k, v in data.items())
+    if keyed and not isinstance(data.get(optimizer), dict):
+        return {}
+    return _params_of(data, path, optimizer)
+
+
+def _hyperparameters(path: Path | None) -> dict:
+    """The params file's mapping without its ``solver:`` section."""
+    return {k: v for k, v in _mapping(path).items() if k != SOLVER_KEY}
+
+
+def _params_of(data: dict, path: Path | None, optimizer: str) -> dict[str, Any]:
+    """``optimizer``'s hyperparameters in the parsed file ``data`` (see :func:`load_params`), checked."""
     if not data:
         return {}
     if "params" in data and isinstance(data["params"], dict):
@@ -98,19 +120,6 @@ def load_params(path: Path | None, optimizer: str) -> dict[str, Any]:
         params = dict(data)
     check_params_file(path, optimizer, params)
     return params
-
-
-def params_for(path: Path | None, optimizer: str, names: list[str]) -> dict:
-    """The hyperparameters of ``optimizer`` from a file that may hold several optimizers' (``bench``): a
-    file keyed by optimizer name gives the optimizers it does not name their defaults ({}); a
-    ``{optimizer: X, params: {...}}`` file applies to X only; a flat mapping applies to every optimizer."""
-    data = {k: v for k, v in _mapping(path).items() if k != SOLVER_KEY}
-    if isinstance(data.get("params"), dict) and "optimizer" in data and data["optimizer"] != optimizer:
-        return {}
-    keyed = any(k in names and isinstance(v, dict) for k, v in data.items())
-    if keyed and not isinstance(data.get(optimizer), dict):
-        return {}
-    return load_params(path, optimizer)
 
 
 def check_params_file(path: Path | None, optimizer: str, params: dict[str, Any]) -> None:

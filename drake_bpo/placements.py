@@ -36,9 +36,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_bpo.solution import write_solution
-from drake_bpo.solver import TaskSolver
 from drake_bpo.space import rotation_to_rotvec, rotvec_to_rotation
-from drake_bpo.validate import validate
 
 #: defaults of ``solve --top``, ``--top-distance`` [m], ``--top-angle`` [deg]
 TOP_K, TOP_DISTANCE_M, TOP_ANGLE_DEG = 3, 0.10, 15.0
@@ -51,15 +49,10 @@ REPRODUCE_TOL_S = 1e-6
 
 
 # ---- distinct alternatives ------------------------------------------------------------------------------
-def _row_success(row: dict) -> bool:
-    v = row["success"]
-    return v.strip().lower() == "true" if isinstance(v, str) else bool(v)
-
-
 def row_params(row: dict) -> np.ndarray:
-    """A trace row's parameter vector (a list in memory, a space-separated string in trace.csv)."""
-    p = row["params"]
-    return np.array([float(v) for v in p.split()] if isinstance(p, str) else p, float)
+    """A trace row's parameter vector (rows as a run holds them, or as ``task_run.read_trace`` reads
+    trace.csv)."""
+    return np.asarray(row["params"], float)
 
 
 def row_score(row: dict) -> float:
@@ -90,10 +83,10 @@ def distinct_top(trace_rows: list[dict], space_name: str, k: int, distance: floa
                  angle_deg: float = TOP_ANGLE_DEG) -> list[dict]:
     """The (at most) ``k`` best successful rows of a trace that are pairwise :func:`distinct`, best
     first: greedy in the order of :func:`row_score` (ties: the earlier evaluation first). Rows are
-    trace rows as the run loop makes them or as trace.csv holds them (strings)."""
+    trace rows as the run loop makes them or as :func:`drake_bpo.task_run.read_trace` reads them."""
     if k < 1:
         raise ValueError(f"k must be at least 1, but got {k}")
-    successes = sorted((r for r in trace_rows if _row_success(r)), key=lambda r: (row_score(r), int(r["eval"])))
+    successes = sorted((r for r in trace_rows if r["success"]), key=lambda r: (row_score(r), int(r["eval"])))
     kept: list[dict] = []
     for row in successes:
         p = row_params(row)
@@ -174,6 +167,9 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
         raise ValueError(f"samples must be a whole number >= 1, but got {samples!r}")
     if not (math.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a distance >= 0 [m], but got {margin!r}")
+    from drake_bpo.solver import TaskSolver  # here, not at the top: the CLI's parser reads this module's defaults
+    from drake_bpo.validate import validate
+
     error = MountingError(position_error, angle_error)
     t0 = time.process_time()
     solver = solver if solver is not None else TaskSolver(task)
@@ -393,6 +389,8 @@ def alternatives(task, solver, space, rows: list[dict], best_cost: float, out: P
     ``solver`` (a plain TaskSolver: the cycle time), its solution written as ``solution_<rank>.json``
     in ``out`` and validated. Returns (placement, solution or None) per row; ``say`` reports a
     re-evaluation that does not reproduce the trace's cost to :data:`REPRODUCE_TOL_S`."""
+    from drake_bpo.validate import validate
+
     found = []
     for rank, row in enumerate(rows, start=2):
         X_WB = space.to_pose(row_params(row))

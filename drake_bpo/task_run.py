@@ -78,8 +78,7 @@ def read_trace(path: Path, *, strict: bool = True) -> list[dict]:
         except (TypeError, ValueError, AttributeError):
             if not strict:
                 break
-            bad = next((k for k in ("eval", "cpu_time", "cost", "score") if not _is_number(row.get(k) or "0")),
-                       "params")
+            bad = _bad_column(row)
             raise InputError(path, f"line {line}: {bad}", f"not a number: {row.get(bad)!r}") from None
     return out
 
@@ -94,12 +93,18 @@ def _typed_row(row: dict) -> dict:
             "stage": row.get("stage") or "", "reason": row.get("reason") or ""}
 
 
-def _is_number(text) -> bool:
-    try:
-        float(text)
-    except (TypeError, ValueError):
-        return False
-    return True
+def _bad_column(row: dict) -> str:
+    """The first column of ``row`` that :func:`_typed_row` cannot read (an empty or missing ``score``, as
+    older traces have, is read as the cost)."""
+    for key, read in (("eval", int), ("cpu_time", float), ("cost", float), ("score", float)):
+        text = row.get(key)
+        if key == "score" and text in (None, ""):
+            continue
+        try:
+            read(text)
+        except (TypeError, ValueError):
+            return key
+    return "params"
 
 
 def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,

@@ -3,7 +3,6 @@ objective: real Drake, the real solver and CLI, the bundled example task, small 
 
 from __future__ import annotations
 
-import csv
 import itertools
 import json
 import math
@@ -23,6 +22,7 @@ from drake_bpo.solution import load_solution
 from drake_bpo.solver import TaskSolver
 from drake_bpo.space import make_space
 from drake_bpo.task import load_task
+from drake_bpo.task_run import read_trace
 from drake_bpo.validate import validate
 
 TASK = example_task_path()
@@ -59,8 +59,7 @@ def run_json(folder: Path) -> dict:
 
 
 def trace_rows(folder: Path) -> list[dict]:
-    with open(folder / "trace.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
+    return read_trace(folder / "trace.csv")
 
 
 # ---- distinct alternatives ----------------------------------------------------------------------------------
@@ -81,7 +80,7 @@ def test_the_alternatives_are_pairwise_distinct_and_greedy_in_cost_order(solved)
     kept = [(p["score_s"], np.array(p["base_xyz_m"])) for p in places]
     evals = {p["eval"] for p in places}
     for r in rows:
-        if r["success"] != "True" or int(r["eval"]) in evals or float(r["score"]) >= scores[-1]:
+        if not r["success"] or r["eval"] in evals or r["score"] >= scores[-1]:
             continue
         xyz = row_params(r)[:3]
         assert any(s <= float(r["score"]) and np.linalg.norm(p - xyz) < 0.1 for s, p in kept), r

@@ -64,3 +64,25 @@ def test_read_trace_types_the_rows_and_keeps_what_a_killed_run_wrote(tmp_path):
         read_trace(torn)
     assert str(torn) in str(err.value) and f"line {len(rows) + 1}" in str(err.value)
     assert read_trace(tmp_path / "missing.csv", strict=False) == []
+
+
+def test_read_trace_names_the_column_it_cannot_read_and_takes_an_older_trace_without_scores(tmp_path):
+    import pytest
+
+    from drake_bpo.errors import InputError
+    from drake_bpo.task_run import read_trace
+
+    header = "eval,cpu_time,cost,success,stage,reason,params"
+    good = "0,0.5,9.25,True,done,,0.1 0.2 0.3"
+    old = tmp_path / "old.csv"
+    old.write_text(f"{header}\n{good}\n")
+    (row,) = read_trace(old)
+    assert row["score"] == row["cost"] == 9.25 and row["params"] == [0.1, 0.2, 0.3] and row["success"] is True
+    for column, bad_row in (("eval", "1.5,0.5,9.25,True,done,,0 0 0"), ("cpu_time", "1,x,9.25,True,done,,0 0 0"),
+                            ("cost", "1,0.5,,True,done,,0 0 0"), ("params", "1,0.5,9.25,True,done,,0 a 0")):
+        bad = tmp_path / f"bad_{column}.csv"
+        bad.write_text(f"{header}\n{good}\n{bad_row}\n")
+        with pytest.raises(InputError) as err:
+            read_trace(bad)
+        assert str(bad) in str(err.value) and f"line 3: {column}" in str(err.value), (column, str(err.value))
+        assert len(read_trace(bad, strict=False)) == 1
