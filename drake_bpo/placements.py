@@ -167,7 +167,8 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
         raise ValueError(f"samples must be a whole number >= 1, but got {samples!r}")
     if not (math.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a distance >= 0 [m], but got {margin!r}")
-    from drake_bpo.solver import TaskSolver  # here, not at the top: the CLI's parser reads this module's defaults
+    # imported here, not at the top: the CLI's parser reads this module's defaults
+    from drake_bpo.solver import TaskSolver
     from drake_bpo.validate import validate
 
     error = MountingError(position_error, angle_error)

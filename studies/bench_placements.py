@@ -18,7 +18,8 @@ bases, each in its own process, and prints per optimizer:
 Default tasks: the tuning tasks ``3g_3o/0..19`` and ``5g_5o/0..9`` and the two real ones (Liu2020 Case2b,
 QUASER and DMU) under ``../shared/bpo24/tasks``. Resumable: each solve writes its folder
 ``OUT/<set>-<task>-<optimizer>-<objective>``, skipped when its run.json exists (delete the folder to
-redo it). At 60 s the default grid takes hours; a smoke run:
+redo it). ``--workers N`` runs N solves at once (one per core; the budgets are CPU time, so the
+figures do not depend on N). At 60 s the default grid takes ~2.7 CPU-h (83 min on 2 cores); a smoke run:
 
     python studies/bench_placements.py --tasks 3g_3o/0 3g_3o/1 --budget 5 --samples 8
     python studies/bench_placements.py --tasks path/to/task.json --optimizers random --budget 2
@@ -33,6 +34,8 @@ import json
 import math
 import subprocess
 import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +64,15 @@ def resolve(item: str) -> Path:
     raise SystemExit(f"bench_placements: error: no task file {item!r} (nor {named})")
 
 
+_SAY = threading.Lock()
+
+
+def _say(line: str) -> None:
+    """One progress line, whole, from any of ``--workers``' threads."""
+    with _SAY:
+        print(line, flush=True)
+
+
 def run_name(task: Path, optimizer: str, objective: str) -> str:
     """``<set>-<task>-<optimizer>-<objective>``: tasks of different sets share stems (``0.json``)."""
     return f"{task.parent.name}-{task.stem}-{optimizer}-{objective}"
@@ -70,17 +82,17 @@ def solve_once(task: Path, optimizer: str, objective: str, out: Path, args) -> d
     """The run.json of one solve, run now unless its folder holds one; None when it wrote none."""
     folder = out / run_name(task, optimizer, objective)
     if (folder / "run.json").is_file():
-        print(f"skip {folder.name} (done)", flush=True)
+        _say(f"skip {folder.name} (done)")
         return json.loads((folder / "run.json").read_text())
     cmd = [sys.executable, "-m", "drake_bpo.cli", "solve", str(task), "--optimizer", optimizer, "--space", "xyz",
            "--budget", str(args.budget), "--seed", "1", "--objective", objective,
            "--top", "3" if objective == "plain" else "1", "--robust-samples", str(args.samples),
            "--out", str(folder), "--overwrite", "--no-progress"]
-    print(f"run  {folder.name} ...", flush=True)
+    _say(f"run  {folder.name} ...")
     proc = subprocess.run(cmd, capture_output=True, text=True)
     (out / f"{folder.name}.log").write_text(proc.stdout + proc.stderr)
     if not (folder / "run.json").is_file():
-        print(f"     {folder.name}: no run.json (exit {proc.returncode}); see {out / (folder.name + '.log')}", flush=True)
+        _say(f"     {folder.name}: no run.json (exit {proc.returncode}); see {out / (folder.name + '.log')}")
         return None
     return json.loads((folder / "run.json").read_text())
 
@@ -162,19 +174,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=float, default=60.0, help="CPU seconds per solve (default 60)")
     ap.add_argument("--samples", type=int, default=32, help="mounting errors per reported base (default 32)")
     ap.add_argument("--out", type=Path, default=Path("out/bench_placements"))
+    ap.add_argument("--workers", type=int, default=1, help="solves at once, each its own process (default 1)")
     args = ap.parse_args(argv)
+    if args.workers < 1:
+        ap.error(f"--workers must be at least 1, but got {args.workers}")
     tasks = [resolve(t) for t in args.tasks] if args.tasks else default_tasks()
     missing = [t for t in tasks if not t.is_file()]
     if missing:
         print(f"bench_placements: error: missing task files, e.g. {missing[0]}", file=sys.stderr)
         return 1
     args.out.mkdir(parents=True, exist_ok=True)
+    jobs = [(t, optimizer, objective) for optimizer in args.optimizers for objective in OBJECTIVES for t in tasks]
+    pool = ThreadPoolExecutor(max_workers=args.workers)  # threads: every solve is its own process
+    try:
+        runs = [f.result() for f in [pool.submit(solve_once, *job, args.out, args) for job in jobs]]
+    finally:
+        pool.shutdown(cancel_futures=True)  # Ctrl-C: start no further solve; the running ones end
     results: dict[tuple[str, str], list[tuple[dict | None, Path]]] = {}
-    for optimizer in args.optimizers:
-        for objective in OBJECTIVES:
-            results[optimizer, objective] = [
-                (solve_once(t, optimizer, objective, args.out, args), args.out / run_name(t, optimizer, objective))
-                for t in tasks]
+    for (t, optimizer, objective), run in zip(jobs, runs):
+        results.setdefault((optimizer, objective), []).append((run, args.out / run_name(t, optimizer, objective)))
     print(f"\n{len(tasks)} tasks, space xyz, budget {args.budget:g} s CPU, seed 1, {args.samples} mounting errors "
           f"(±1 cm, ±1 deg, seed 0) per reported base")
     for optimizer in args.optimizers:

@@ -68,7 +68,7 @@ def test_bench_placements_runs_resumes_and_prints_its_figures(tmp_path):
     out = tmp_path / "placements"
     cmd = [sys.executable, str(ROOT / "studies" / "bench_placements.py"), "--tasks", str(example_task_path()),
            "--optimizers", "random", "--budget", "2", "--samples", "2", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([*cmd, "--workers", "2"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for objective in ("plain", "robust"):
         run = json.loads((out / f"tasks-simple_0-random-{objective}" / "run.json").read_text())
@@ -78,6 +78,8 @@ def test_bench_placements_runs_resumes_and_prints_its_figures(tmp_path):
     assert "feasible share median" in proc.stdout and "CPU per evaluation" in proc.stdout, proc.stdout
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and again.stdout.count("skip ") == 2, again.stdout + again.stderr
+    bad = subprocess.run([*cmd, "--workers", "0"], capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "--workers must be at least 1" in bad.stderr, bad.stdout + bad.stderr
 
 
 @needs_bpo24
