@@ -100,12 +100,12 @@ def solve_once(task: Path, optimizer: str, objective: str, out: Path, args) -> d
 def cpu_per_evaluation(folder: Path) -> tuple[float, float]:
     """Median CPU [s] per evaluation and per successful evaluation, from the trace's cumulative CPU (the
     first row, which holds the scene's build, left out)."""
-    import pandas as pd
+    from drake_bpo.task_run import read_trace
 
-    tr = pd.read_csv(folder / "trace.csv")
-    step = tr["cpu_time"].diff().iloc[1:]
-    ok = tr["success"].astype(str).str.lower().eq("true").iloc[1:]
-    return float(step.median()) if len(step) else math.nan, float(step[ok].median()) if ok.any() else math.nan
+    rows = read_trace(folder / "trace.csv")
+    step = np.diff([r["cpu_time"] for r in rows])
+    ok = np.array([r["success"] for r in rows[1:]], bool)
+    return float(np.median(step)) if len(step) else math.nan, float(np.median(step[ok])) if ok.any() else math.nan
 
 
 def _median(values) -> float:
