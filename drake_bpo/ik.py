@@ -1,8 +1,13 @@
-"""Inverse kinematics per goal: every arm posture (IK branch) of each goal, with Drake's InverseKinematics.
+"""Inverse kinematics per goal: every arm posture (IK branch) of each goal.
 
 For a 6-axis arm a goal pose has a small finite set of postures: shoulder, elbow and wrist flips, 8 for
 the default robot. The search finds them deterministically, so the set found at a base pose depends on
-the task, the base and the options only — never on a random seed or on what was evaluated before:
+the task, the base and the options only — never on a random seed or on what was evaluated before.
+
+An arm with a closed form (``drake_bpo.analytic_ik``: the bundled robot, UR arms, spherical wrists) gets
+every posture of the goal's nominal pose from it in microseconds (``IKOptions.analytic``), each checked
+against the same pose program the numerical search solves (step 1) and kept modulo 2π (step 3); then
+step 4 as below. Any other arm gets the numerical search, steps 1–3:
 
 1. Pose-only IK (SNOPT, ~2 ms a solve) aimed at the goal's nominal pose (``pose_tolerance``, 1% of the
    goal's tolerance box and angle), from a fixed, diverse set of starts (a scrambled Halton sequence
@@ -41,6 +46,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context
 
+from drake_bpo.analytic_ik import ClosedFormArm, closed_form
 from drake_bpo.robot import one_turn
 from drake_bpo.scene import Base, PlacedScene, Scene
 from drake_bpo.task import Goal
@@ -48,6 +54,9 @@ from drake_bpo.task import Goal
 # scipy.stats (~0.6 s to import) is imported inside fixed_starts, the one function that needs it
 
 TWO_PI = 2.0 * math.pi
+#: Two closed-form postures closer than this [rad] modulo 2π (some joint) are one (a singular pose's
+#: repeated solutions).
+SAME_POSTURE = 1e-6
 
 
 def _flip(shoulder: bool, elbow: bool, wrist: bool, parallel: bool = False, s3: float = -1.0,
@@ -269,8 +278,11 @@ class IKOptions:
             postures are the nominal pose's, to within this share of the tolerance.
         clearance_tolerance: the share of each goal tolerance the clearance program may use to clear
             an obstacle (safety for validation).
-        distinct: two postures are distinct when some joint differs by more than this [rad] modulo 2π.
+        distinct: two postures of the numerical search are distinct when some joint differs by more
+            than this [rad] modulo 2π (closed-form postures are exact: :data:`SAME_POSTURE`).
         major_iterations: SNOPT's major iteration limit per solve.
+        analytic: an arm with a closed form (``drake_bpo.analytic_ik``) takes its postures from it;
+            False forces the numerical search (``starts``, ``flip_solves``, ``flips``) for every arm.
     """
 
     starts: int = 12
@@ -282,13 +294,15 @@ class IKOptions:
     clearance_tolerance: float = 0.5
     distinct: float = 0.3
     major_iterations: int = 150
+    analytic: bool = True
 
 
 @dataclass
 class GoalIKResult:
     """Solutions for one goal: the collision-free postures [rad] (wrapped near 0 within the limits), in
     the order the search found them. ``postures`` counts every posture found (colliding ones too);
-    ``pose_found`` says whether pose-only IK ever succeeded; ``attempts`` counts the SNOPT pose solves."""
+    ``pose_found`` says whether pose-only IK ever succeeded; ``attempts`` counts the SNOPT pose solves
+    (0 for an arm with a closed form)."""
 
     solutions: list[np.ndarray] = field(default_factory=list)
     postures: int = 0
@@ -362,9 +376,14 @@ class _Program:
         """True when the arm configuration q [rad] at base X_WB (or a placed scene) satisfies every
         constraint of this program (within 1e-6), i.e. it is an answer SNOPT could have returned
         (~0.04 ms)."""
+        return self.accepts_all(X_WB, [q])[0]
+
+    def accepts_all(self, X_WB: Base, qs: "list[np.ndarray] | np.ndarray") -> list[bool]:
+        """:meth:`accepts` of each arm configuration, the base pinned once."""
         placed = self.scene.at(X_WB)
         self._pin_base(placed)
-        return bool(self.prog.CheckSatisfied(self.prog.GetAllConstraints(), placed.full_q(q), 1e-6))
+        constraints = self.prog.GetAllConstraints()
+        return [bool(self.prog.CheckSatisfied(constraints, placed.full_q(q), 1e-6)) for q in qs]
 
 
 def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, X_WG: RigidTransform,
@@ -431,6 +450,11 @@ class GoalIK:
         self._starts = fixed_starts(self.options.starts, lim.q_lower, lim.q_upper)
         self.check_torque = "tau" in scene.task.joint_limits
         self.flips = arm_flips(scene)
+        #: the arm's closed-form IK (``drake_bpo.analytic_ik``), None when it has none or
+        #: ``options.analytic`` is off: then the numerical search finds the postures
+        self.closed_form: ClosedFormArm | None = None
+        if self.options.analytic:
+            self.closed_form = closed_form(scene.plant, scene.robot, scene.plant.CreateDefaultContext())
 
     def _program(self, i: int, clearance: bool) -> _Program:
         cache = self._clear if clearance else self._pose
@@ -441,13 +465,12 @@ class GoalIK:
     def canonical(self, q: np.ndarray) -> np.ndarray:
         """q with each joint moved by multiples of 2π as near 0 as its limits allow [rad]: the one
         representative of a posture and its 2π twins (inside a range that leaves out 0, such as
-        [0.8, 5.5], the twin inside it)."""
-        out = shift_near(q, np.zeros_like(q), self._lower, self._upper)
-        for k in np.flatnonzero((out < self._lower) | (out > self._upper)):
-            for twin in (out[k] + TWO_PI, out[k] - TWO_PI):
-                if self._lower[k] <= twin <= self._upper[k]:
-                    out[k] = twin
-                    break
+        [0.8, 5.5], the twin inside it). Takes one configuration (n,) or several (m, n)."""
+        lo, hi = self._lower, self._upper
+        out = shift_near(q, np.zeros_like(q), lo, hi)
+        for turn in (TWO_PI, -TWO_PI):  # a joint still outside: its twin one turn up, else down
+            twin = out + turn
+            out = np.where(((out < lo) | (out > hi)) & (twin >= lo) & (twin <= hi), twin, out)
         return out
 
     def accepts(self, i: int, X_WB: Base, q: np.ndarray) -> bool:
@@ -476,6 +499,8 @@ class GoalIK:
         doc, steps 1–3): (postures wrapped near 0 [rad] in the order found, SNOPT solves made). Stops
         early at the absolute ``deadline`` (time.process_time())."""
         prog, placed = self._program(i, False), self.scene.at(X_WB)
+        if self.closed_form is not None:
+            return self._closed_form_postures(i, prog, placed), 0
         found: list[np.ndarray] = []
         solves = 0
 
@@ -516,6 +541,23 @@ class GoalIK:
                 solve(start)
             k += 1
         return found, solves
+
+    def _closed_form_postures(self, i: int, prog: _Program, placed: PlacedScene) -> list[np.ndarray]:
+        """Every posture of goal i's nominal pose from the closed form, wrapped near 0 within the joint
+        limits (:meth:`canonical`), kept when the pose program accepts it (the TCP inside
+        ``pose_tolerance`` of the goal's tolerance, by forward kinematics; every joint within its
+        limits) and it is not one kept before (within :data:`SAME_POSTURE`). Unlike the numerical
+        search's (``options.distinct``), two exact postures near each other are both kept: near a
+        singularity (the elbow almost straight) two branches lie 0.1–0.3 rad apart, and the tour may
+        need either."""
+        X_BG = self.scene.base_pose(placed.X_WB).inverse() @ self.goals[i].X_WG
+        Q = self.canonical(self.closed_form.candidates(X_BG))
+        Q = Q[np.all((Q >= self._lower) & (Q <= self._upper), axis=1)]
+        found: list[np.ndarray] = []
+        for q, ok in zip(Q, prog.accepts_all(placed, Q)):
+            if ok and not any(angular_distance(q, p) < SAME_POSTURE for p in found):
+                found.append(q)
+        return found
 
     def solve_goal(self, i: int, X_WB: Base, deadline: float | None = None) -> GoalIKResult:
         """The collision-free postures of goal i at base X_WB or a placed scene (see the module doc):

@@ -358,6 +358,8 @@ class Robot:
         return cached_reach(self)
 
     def summary(self) -> str:
+        from drake_bpo.analytic_ik import ik_kind
+
         lim, r = self.limits, self.reach
         lines = [f"robot: {self.spec.name}",
                  f"  {self.num_joints} revolute joints; TCP frame '{self.parts.tcp_frame.name()}'",
@@ -370,8 +372,16 @@ class Robot:
                       f"wrist point up to {r.wrist_from_center:.3f} m" if r.p_TW is not None else
                       "the last two joint axes do not meet: no wrist point, reach bounded by the TCP sphere alone"),
                   f"  TCP farthest from the base origin: {r.tcp_from_base:.3f} m; "
-                  f"mass {self.mass():.2f} kg"]
+                  f"mass {self.mass():.2f} kg",
+                  f"  IK: {ik_kind(self.closed_form)}"]
         return "\n".join(lines)
+
+    @cached_property
+    def closed_form(self):
+        """The arm's closed-form IK (``drake_bpo.analytic_ik.ClosedFormArm``), None when it has none."""
+        from drake_bpo.analytic_ik import closed_form
+
+        return closed_form(self.plant, self.parts, self.plant.CreateDefaultContext())
 
     def mass(self) -> float:
         return float(sum(self.plant.get_body(b).default_mass() for inst in self.parts.instances

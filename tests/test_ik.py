@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.ik import POSTURE_FLIPS, Verdict, angular_distance, wrist_kind
+from drake_bpo.ik import POSTURE_FLIPS, SAME_POSTURE, GoalIK, IKOptions, Verdict, angular_distance, wrist_kind
 from drake_bpo.robot import one_turn
 from drake_bpo.solver import TaskSolver
 from drake_bpo.task import load_task
@@ -23,17 +23,38 @@ def feasible():
     return solver, X_WB, result.ik_solutions
 
 
-def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible):
+@pytest.mark.parametrize("analytic", [True, False], ids=["closed_form", "numerical"])
+def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible, analytic):
+    """Both IKs: the closed form's postures exact and told apart at SAME_POSTURE, the numerical
+    search's (SNOPT solves) at ``distinct``."""
     solver, X_WB, _ = feasible
-    ik = solver.ik
+    ik = solver.ik if analytic else GoalIK(solver.scene, IKOptions(analytic=False))
+    assert (ik.closed_form is not None) == analytic
+    apart = SAME_POSTURE if analytic else ik.options.distinct
     for i, goal in enumerate(solver.goals):
         r = ik.solve_goal(i, X_WB)
-        assert r.solutions and r.attempts >= 1 and r.postures >= len(r.solutions)
+        assert r.solutions and r.postures >= len(r.solutions)
+        assert (r.attempts == 0) if analytic else (r.attempts >= 1)
         for k, q in enumerate(r.solutions):
             assert goal.contains(solver.scene.tcp_pose(X_WB, q))
             assert ik.accepts(i, X_WB, q) and ik.check(X_WB, q)[0] is Verdict.OK
             assert np.all(np.abs(q) <= np.pi + 1e-9)  # wrapped near 0 (the limits are ±2π)
-            assert all(angular_distance(q, p) >= ik.options.distinct for p in r.solutions[:k])
+            assert all(angular_distance(q, p) >= apart for p in r.solutions[:k])
+
+
+def test_the_closed_form_finds_every_posture_the_numerical_search_finds(feasible):
+    """At the same base, each posture of the flip search (SNOPT, inside the pose tolerance) lies within
+    its tolerance's reach of a closed-form posture of the nominal pose (≤ 0.05 rad), and the closed
+    form has at least as many."""
+    solver, X_WB, _ = feasible
+    numerical = GoalIK(solver.scene, IKOptions(analytic=False))
+    for i in range(len(solver.goals)):
+        closed, solves = solver.ik.postures(i, X_WB)
+        assert solves == 0
+        flips = numerical.postures(i, X_WB)[0]
+        assert len(closed) >= len(flips) >= 1
+        for q in flips:
+            assert min(angular_distance(q, c) for c in closed) < 0.05
 
 
 def test_the_postures_do_not_depend_on_what_was_solved_before(feasible):

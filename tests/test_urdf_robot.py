@@ -254,6 +254,7 @@ def test_ur10_solves_and_its_solution_names_the_robot_file(ur10_solved, ur10, ur
 def test_ur10_ik_misses_no_posture(ur10_solved):
     solver, X_WB, _ = ur10_solved
     assert wrist_kind(solver.scene) == "parallel"  # UR: J2, J3 and J4 parallel
+    assert solver.ik.closed_form is not None and solver.ik.closed_form.family == "6R-THREE_INNER_PARALLEL"
     assert_no_posture_missed(solver, X_WB)
 
 
@@ -267,6 +268,7 @@ def test_kinova_ik_misses_no_posture(kinova, tmp_path):
     task_file = tmp_path / "near.json"
     task_file.write_text(json.dumps(box_task_dict([((0.0, 0.6, 0.2), (0.1, 0.1, 0.1))], [down, side], base_box=0.05)))
     solver = TaskSolver(load_task(task_file), kinova)
+    assert solver.ik.closed_form is not None  # a spherical wrist: closed form
     X_WB, _ = first_pose(solver, np.random.default_rng(5), ik_feasible, what="IK-feasible")
     assert_no_posture_missed(solver, X_WB)
 
