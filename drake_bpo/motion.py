@@ -529,12 +529,17 @@ REPAIRABLE = {Repair.NONE: (), Repair.VIA: (Edge.COLLIDING,), Repair.KTO: (Edge.
 def _check_edges(book: EdgeBook, edges: list[tuple[int, int, int, int]], *, stop_at_collision: bool) -> None:
     """Check a tour's edges: the coarse pass on every edge first (cheap, and certain when it finds a
     collision), then the full check; ``stop_at_collision`` skips the full check when the coarse pass
-    found a colliding edge."""
+    found a colliding edge, and the full check of the edges after the first it finds colliding (they
+    stay screened: a tour that uses them again checks them then). The search's answer does not depend
+    on it: it repairs the first colliding edge of the tour and searches again, or, without repairs,
+    returns the cheapest tour whose every edge was checked free."""
     for fine in (False, True):
         for e in edges:
-            book.check(*e, coarse=not fine)
+            rec = book.check(*e, coarse=not fine)
+            if fine and stop_at_collision and rec.state is Edge.COLLIDING:
+                return
         if stop_at_collision and any(book.record(*e).state is Edge.COLLIDING for e in edges):
-            break
+            return
 
 
 def _reverse_piece(p: Piece) -> Piece:

@@ -67,6 +67,11 @@ DEFAULT_MIN_GRIDPOINTS = 50
 DEFAULT_MAX_GRIDPOINTS = 200
 #: Sample spacing [s] at which the analytic profile's inverse-dynamics torques are checked.
 TORQUE_CHECK_STEP = 0.01
+#: The torque check screens every this many of its samples first (every 50 ms, and the phase switches
+#: and the end always); see :func:`within_torque_limits`.
+TORQUE_SCREEN_EVERY = 5
+#: The screen accepts a segment whose screened torques all stay within this share of tau_max.
+TORQUE_SCREEN_SHARE = 0.8
 
 
 # ==== straight segments: closed form =================================================================
@@ -547,11 +552,12 @@ def inverse_dynamics(placed: PlacedScene, q: np.ndarray, dq: np.ndarray,
     return out
 
 
-def torque_check_times(segment: TimedSegment, step: float = TORQUE_CHECK_STEP) -> np.ndarray:
-    """Times [s] at which a segment's torques are checked: every ``step`` plus the phase switches (both
-    sides of each ddq jump for the analytic profile) and the end."""
+def torque_check_times(segment: TimedSegment, step: float = TORQUE_CHECK_STEP,
+                       every: int = 1) -> np.ndarray:
+    """Times [s] at which a segment's torques are checked: every ``step`` (of those, every ``every``-th
+    one) plus the phase switches (both sides of each ddq jump for the analytic profile) and the end."""
     T = segment.duration
-    t = np.arange(0.0, T, step) if T > 0 else np.zeros(1)
+    t = np.arange(0.0, T, step)[::every] if T > 0 else np.zeros(1)
     extra = [T]
     if isinstance(segment, StraightSegment):
         eps = 1e-9
@@ -562,12 +568,27 @@ def torque_check_times(segment: TimedSegment, step: float = TORQUE_CHECK_STEP) -
 
 def within_torque_limits(placed: PlacedScene, segment: TimedSegment,
                          limits: Limits | None = None, step: float = TORQUE_CHECK_STEP) -> bool:
-    """True when |τ| ≤ tau_max [N·m] at every :func:`torque_check_times` sample of the segment."""
+    """True when |τ| ≤ tau_max [N·m] at every :func:`torque_check_times` sample of the segment.
+
+    A screen first computes the torques at every :data:`TORQUE_SCREEN_EVERY`-th sample (50 ms apart),
+    the phase switches and the end, one inverse-dynamics pass each (~15 µs): a sample over tau_max there
+    is over it in the full check too (the screen's samples are among the full check's), so the segment
+    fails at once; when all stay within :data:`TORQUE_SCREEN_SHARE` of tau_max, it passes at a fifth of
+    the cost. Only in between are the other samples computed. The screen decides otherwise than the
+    full check only if a torque rises by 20% of tau_max within 25 ms away from a phase switch (where
+    ddq jumps, on both sides of which it samples): 8·tau_max per second, against the at most
+    ~1.4·tau_max/s a gravity-dominated torque changes at 2.5 rad/s (the bundled robot: gravity is
+    ≤ 53% of tau_max and the dynamic share ≤ 10% at the bench tasks' bases; ``studies/bench_eval.py``
+    counts the cases where the screen and the full check disagree)."""
     limits = limits or placed.scene.limits
     tau_max = np.asarray(limits.tau_max, float)
     if not np.any(np.isfinite(tau_max)):
         return True
-    t = torque_check_times(segment, step)
+    t_screen = torque_check_times(segment, step, TORQUE_SCREEN_EVERY)
+    usage = np.max(np.abs(inverse_dynamics(placed, *segment.sample(t_screen))) / tau_max[None, :])
+    if usage > 1.0 or usage <= TORQUE_SCREEN_SHARE:
+        return bool(usage <= 1.0)
+    t = np.setdiff1d(torque_check_times(segment, step), t_screen, assume_unique=True)
     tau = inverse_dynamics(placed, *segment.sample(t))
     return bool(np.all(np.abs(tau) <= tau_max[None, :]))
 

@@ -226,6 +226,26 @@ def test_torque_limits_slow_the_motion_and_hold(scene, X_WB):
     assert np.all(np.abs(ddq) <= scene.limits.a_max * (1 + 1e-3))
 
 
+def test_the_torque_screen_decides_as_the_check_of_every_sample(scene, X_WB):
+    """within_torque_limits (screen at every 5th sample, then the rest only when needed) against the
+    check of every sample, for tau_max from below the static peak to above the dynamic one: the same
+    verdict each time, and all three ways through the screen are taken."""
+    qa = np.array([0.0, -0.3, 0.4, 0.0, 0.5, 0.0])
+    qb = np.array([1.5, 0.9, -0.8, 1.0, -0.6, 1.2])
+    placed = scene.at(X_WB)
+    seg = tm.time_segment(placed, qa, qb, torque=False)
+    tau = np.abs(tm.inverse_dynamics(placed, *seg.sample(tm.torque_check_times(seg))))
+    peak = tau.max(axis=0)
+    screened = np.abs(tm.inverse_dynamics(placed, *seg.sample(tm.torque_check_times(seg, every=tm.TORQUE_SCREEN_EVERY))))
+    ways = set()
+    for f in np.linspace(0.9, 1.4, 26):
+        lim = replace(scene.limits, tau_max=peak * f)
+        usage = np.max(screened / lim.tau_max)
+        ways.add("over" if usage > 1 else "clear" if usage <= tm.TORQUE_SCREEN_SHARE else "full")
+        assert tm.within_torque_limits(placed, seg, lim) == bool(np.all(tau <= lim.tau_max)), f
+    assert ways == {"over", "clear", "full"}
+
+
 # ---- the cycle -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("align", [False, True])
