@@ -334,9 +334,42 @@ def test_bundled_example_equals_the_generator(name, tmp_path):
     info = generator_info(bundled)
     assert name.startswith(info.kind + "_")
     assert bundled["header"]["ID"] == f"drake_bpo/generated/{info.kind}/{info.seed}"
-    # Regenerate in tmp_path with the recorded reach: the same JSON value.
+    # Regenerate in tmp_path with the recorded reach: the same JSON value, every number to 1e-12 (m or
+    # rad; a goal pose is a product of rotations, which other numpy/scipy builds round 1-2 ulps apart).
     (fresh,) = write_generated(info.kind, [info.seed], tmp_path, reach=info.reach)
-    assert json.loads(fresh.read_text()) == bundled
+    assert _json_differences(json.loads(fresh.read_text()), bundled, GENERATOR_TOL) == []
+
+
+#: how far a regenerated number may be from the bundled one [m or rad]: far above rounding (~1e-16), far
+#: below anything the generator chooses (mm and mrad)
+GENERATOR_TOL = 1e-12
+
+
+def _json_differences(a, b, tol: float, where: str = "") -> list[str]:
+    """Where the JSON values ``a`` and ``b`` differ: structure, keys, strings, booleans exactly; numbers
+    (not booleans) within ``tol``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            return [f"{where}: keys {sorted(a)} != {sorted(b)}"]
+        return [d for k in a for d in _json_differences(a[k], b[k], tol, f"{where}.{k}")]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{where}: {len(a)} items != {len(b)}"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _json_differences(x, y, tol, f"{where}[{i}]")]
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
+    if numbers and abs(a - b) <= tol:
+        return []
+    return [] if not numbers and a == b and type(a) is type(b) else [f"{where}: {a!r} != {b!r}"]
+
+
+def test_json_differences_tells_rounding_from_a_change():
+    a = {"goals": [{"ID": "g0", "pose": [0.1, 0.2, True]}]}
+    rounded = {"goals": [{"ID": "g0", "pose": [0.1 + 2e-16, 0.2, True]}]}
+    assert _json_differences(a, rounded, GENERATOR_TOL) == []
+    moved = {"goals": [{"ID": "g0", "pose": [0.1 + 1e-9, 0.2, True]}]}
+    assert _json_differences(a, moved, GENERATOR_TOL) == [f".goals[0].pose[0]: 0.1 != {0.1 + 1e-9!r}"]
+    assert _json_differences(a, {"goals": [{"ID": "g1", "pose": [0.1, 0.2, True]}]}, GENERATOR_TOL)
+    assert _json_differences(a, {"goals": [{"ID": "g0", "pose": [0.1, 0.2, 1]}]}, GENERATOR_TOL)
 
 
 def test_bundled_examples_use_the_robot_reach(reach):
