@@ -160,15 +160,17 @@ def solver_options(settings: dict[str, Any] | None = None, **flags: Any):
     return load_dataclass(SolverOptions, {**(settings or {}), **flags}, None, SOLVER_KEY)
 
 
-def load_dataclass(cls: type, data: dict[str, Any], path: Path | None, field: str, default: Any = None) -> Any:
+def load_dataclass(cls: type, data: dict[str, Any], path: Path | None, field: str, default: Any = None,
+                   localns: dict[str, Any] | None = None) -> Any:
     """An instance of the (frozen) dataclass ``cls``: ``default`` (or ``cls()``) with the fields ``data``
     names replaced, each checked against the field's type hint (float, int, bool, str, ``T | None``,
     ``tuple[float, ...]``, nested dataclasses from nested mappings). InputError naming ``path`` and
-    ``field.key`` for an unknown field or a value of the wrong type, or when the dataclass refuses it."""
+    ``field.key`` for an unknown field or a value of the wrong type, or when the dataclass refuses it.
+    ``localns``: names the type hints use that ``cls``'s module imports only when needed."""
     base = default if default is not None else cls()
     if not isinstance(data, dict):
         raise InputError(path, field, f"expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, localns=localns)
     names = [f.name for f in dataclasses.fields(cls)]
     values: dict[str, Any] = {}
     for key, value in data.items():

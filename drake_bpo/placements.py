@@ -151,7 +151,8 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
     ``angle_error`` [deg] (:class:`MountingError`, ``samples`` seeded perturbations).
 
     Args:
-        solver: a TaskSolver of ``task`` (its options decide the re-planning); default a new one.
+        solver: a TaskSolver of ``task`` (its options decide the re-planning); default one with the
+            robot and options the solution's run had (``drake_bpo.run_config.solution_config``).
         margin: the clearance [m] the unchanged trajectory must keep (0: contact only).
 
     Returns the dict of run.json's ``placements[].robustness``: ``feasible`` of ``samples`` perturbed
@@ -168,12 +169,12 @@ def robustness(task, solution, solver=None, *, samples: int = ROBUST_SAMPLES,
     if not (math.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a distance >= 0 [m], but got {margin!r}")
     # imported here, not at the top: the CLI's parser reads this module's defaults
-    from drake_bpo.solver import TaskSolver
+    from drake_bpo.run_config import build_solver, solution_config
     from drake_bpo.validate import validate
 
     error = MountingError(position_error, angle_error)
     t0 = time.process_time()
-    solver = solver if solver is not None else TaskSolver(task)
+    solver = solver if solver is not None else build_solver(solution_config(solution), task)
     at_goals = tcp_at_goals(task, solution, solver)
     costs: list[float] = []
     misses: list[float] = []
@@ -385,11 +386,12 @@ def placement_of(rank: int, row: dict, X_WB: RigidTransform, cost: float, best_c
 
 
 def alternatives(task, solver, space, rows: list[dict], best_cost: float, out: Path, *, notes: str = "",
-                 computation_time: float = -1.0, say=print) -> list[tuple[Placement, Any]]:
+                 computation_time: float = -1.0, say=print, config: dict | None = None) -> list[tuple[Placement, Any]]:
     """Placements 2.. of ``rows`` (:func:`distinct_top` after the best): each base re-evaluated once by
     ``solver`` (a plain TaskSolver: the cycle time), its solution written as ``solution_<rank>.json``
-    in ``out`` and validated. Returns (placement, solution or None) per row; ``say`` reports a
-    re-evaluation that does not reproduce the trace's cost to :data:`REPRODUCE_TOL_S`."""
+    in ``out`` (with the run configuration ``config``, ``RunConfig.to_json``) and validated. Returns
+    (placement, solution or None) per row; ``say`` reports a re-evaluation that does not reproduce the
+    trace's cost to :data:`REPRODUCE_TOL_S`."""
     from drake_bpo.validate import validate
 
     found = []
@@ -406,7 +408,7 @@ def alternatives(task, solver, space, rows: list[dict], best_cost: float, out: P
         if abs(result.cost - float(row["cost"])) > REPRODUCE_TOL_S:
             say(f"alternative {rank} (evaluation {int(row['eval']) + 1}): re-evaluated cycle time "
                 f"{result.cost:.6f} s differs from the trace's {float(row['cost']):.6f} s; the solution holds the re-evaluated one")
-        solution = replace(result.to_solution(solver), computation_time=computation_time, notes=notes)
+        solution = replace(result.to_solution(solver), computation_time=computation_time, notes=notes, config=config)
         write_solution(solution, out / solution_name(rank))
         report = validate(task, solution, robot=solver.spec)
         p = placement_of(rank, row, X_WB, result.cost, best_cost)

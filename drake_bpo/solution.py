@@ -45,6 +45,10 @@ from drake_bpo.jsonio import (
 __all__ = ["Solution", "load_solution", "write_solution", "solution_to_dict", "solution_from_dict",
            "SOLUTION_VERSION"]
 
+#: the key of the run configuration that made the solution (``drake_bpo.run_config.RunConfig.to_json``):
+#: what is needed to re-evaluate it (``drake-bpo evaluate TASK --base-of SOLUTION``)
+CONFIG_KEY = "drakeBpoConfig"
+
 #: The solution format version drake_bpo reads and writes (the same as the task format's).
 SOLUTION_VERSION = "2022"
 #: Slack [s] allowed between a goal2time entry and the trajectory's time span.
@@ -87,6 +91,9 @@ class Solution:
             ``{"urdf": file name, "sha256": its content's hash, "tcp": the TCP frame, "limits": the
             limits file's name or None, "limitsSha256": its hash or None}`` (JSON key ``robot``; absent
             for a modular robot). The validator refuses a solution for another robot.
+        config: the run configuration that made it (``drake_bpo.run_config.RunConfig.to_json``; JSON key
+            ``drakeBpoConfig``, absent when unknown): the robot, solver options and objective that
+            ``drake-bpo evaluate --base-of`` and ``robustness`` re-evaluate it with.
     """
 
     task_id: str
@@ -113,6 +120,7 @@ class Solution:
     notes: str = ""
     tags: list[str] = field(default_factory=list)
     robot: dict | None = None
+    config: dict | None = None
 
     def __post_init__(self) -> None:
         self.module_order = tuple(str(m) for m in self.module_order)
@@ -266,6 +274,7 @@ def solution_from_dict(data: Any, path: str | Path = "<dict>") -> Solution:
         notes="" if notes is None else expect_str(notes, "notes", src),
         tags=[] if tags is None else expect_str_list(tags, "tags", src),
         robot=_robot_field(root.get("robot"), src),
+        config=None if root.get(CONFIG_KEY) is None else expect_dict(root[CONFIG_KEY], CONFIG_KEY, src),
     )
 
 
@@ -335,6 +344,7 @@ def solution_to_dict(sol: Solution) -> dict[str, Any]:
         "notes": sol.notes,
         "tags": list(sol.tags),
         **({"robot": dict(sol.robot)} if sol.robot is not None else {}),
+        **({CONFIG_KEY: sol.config} if sol.config is not None else {}),
         "moduleSet": sol.module_set,
         "moduleOrder": list(sol.module_order),
         "moduleConnection": [list(e) for e in sol.module_connection],

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from drake_bpo.config import solver_options
 from drake_bpo.console import say
+from drake_bpo.run_config import RunConfig, build_solver
 
 # the optimizers, the solver and the validator (Drake, numpy) and tqdm are imported inside the functions:
 # importing this module (the CLI and the benchmark's driver do) stays light
@@ -107,53 +107,50 @@ def _bad_column(row: dict) -> str:
     return "params"
 
 
-def solve_task(task, optimizer: str, space_name: str, budget_s: float, seed: int, *, failure_cost: float = 20.0,
-               params: dict | None = None, trace_path: Path | None = None, progress: bool = False, solver=None,
-               goal_order: str = "task", quiet: bool = False, objective=None, precheck: bool = True, robot=None,
-               solver_settings: dict | None = None):
-    """Run one optimizer on one task; returns (RunResult, TaskSolver). ``seed`` seeds the optimizer (the
-    solver has no randomness of its own); ``goal_order``: see ``SolverOptions.goal_order``; ``quiet``: no
-    progress lines from building a large scene either; ``objective``: None for the cycle time, or
-    :class:`~drake_bpo.placements.RobustSettings` for the robust objective (the run loop then sees
-    :class:`~drake_bpo.placements.RobustObjective`; the TaskSolver returned is the plain one it wraps);
-    ``precheck``: when the reachability precheck (``drake_bpo.reachability``) finds a goal no base can
-    reach, return at once, with no evaluation and ``stopped == "unreachable"`` (``solver.precheck``
-    says why); False searches anyway (every base then fails at the reach stage unless the solver's
-    options turn the check off); ``robot``: a robot description (a URDF robot of
-    ``drake_bpo.urdf_robot``), default the study's modular robot; ``solver_settings``: further
-    ``SolverOptions`` from a params file's ``solver:`` mapping (``drake_bpo.config``)."""
+def solve_task(task, config: RunConfig, *, trace_path: Path | None = None, progress: bool = False, solver=None,
+               quiet: bool = False, robot=None):
+    """Run one optimizer on one task as ``config`` says (:class:`~drake_bpo.run_config.RunConfig`: the
+    optimizer, its hyperparameters and seed, the space, the CPU budget [s] and ``max_evals``, the
+    objective, the robot and the solver's options); returns (RunResult, TaskSolver).
+
+    ``solver``: a TaskSolver of ``task`` built by :func:`~drake_bpo.run_config.build_solver` to reuse
+    (``tune`` shares one across trials); else one is built here, with ``robot`` (already loaded from the
+    configuration) or the configuration's. ``quiet``: no progress lines from building a large scene
+    either. With the robust objective the run loop sees
+    :class:`~drake_bpo.placements.RobustObjective`; the TaskSolver returned is the plain one it wraps.
+    When the reachability precheck (``SolverOptions.precheck``) finds a goal no base can reach, returns
+    at once, with no evaluation and ``stopped == "unreachable"`` (``solver.precheck`` says why)."""
     from drake_bpo.optimizers.base import Budget, RunResult, make_optimizer, optimizer_names, run
-    from drake_bpo.solver import TaskSolver
     from drake_bpo.space import make_space
 
+    optimizer, space_name, seed = config.optimizer, config.space, config.seed
     optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
     if solver is None:  # decompose new mesh obstacles before the budget starts (see meshes.prepare)
         from drake_bpo.meshes import prepare
 
         prepare(task, say=None if quiet else say)
-    budget = Budget(budget_s)  # the budget covers building the scene (from the mesh cache) too
+    budget = Budget(config.budget_s)  # the budget covers building the scene (from the mesh cache) too
     if solver is None:
-        options = solver_options(solver_settings, failure_cost=failure_cost, goal_order=goal_order,
-                                 precheck=precheck)
-        solver = TaskSolver(task, robot, options=options, progress=False if quiet else None)
-    if precheck and solver.precheck is not None and not solver.precheck.feasible:
+        solver = build_solver(config, task, robot=robot, progress=False if quiet else None)
+    if config.solver.precheck and solver.precheck is not None and not solver.precheck.feasible:
         return RunResult(optimizer, space_name, seed, None, None, [], budget.used(), "unreachable"), solver
     evaluator = solver
-    if objective is not None:
+    if config.robust_objective is not None:
         from drake_bpo.placements import RobustObjective
 
-        evaluator = RobustObjective(solver, objective)
+        evaluator = RobustObjective(solver, config.robust_objective)
     space = make_space(space_name, task)
-    opt = make_optimizer(optimizer, space, seed, solver.kinematics, **(params or {}))
+    opt = make_optimizer(optimizer, space, seed, solver.kinematics, **config.params)
     callbacks = []
     writer = TraceWriter(trace_path) if trace_path else None
     if writer:
         callbacks.append(writer)
-    bar = _ProgressBar(optimizer, space_name, budget_s, failure_cost) if progress else None
+    bar = _ProgressBar(optimizer, space_name, config.budget_s, config.failure_cost) if progress else None
     if bar is not None:
         callbacks.append(bar.tick)
     try:
-        result = run(opt, evaluator, budget, on_eval=lambda row: [cb(row) for cb in callbacks])
+        result = run(opt, evaluator, budget, on_eval=lambda row: [cb(row) for cb in callbacks],
+                     max_evals=config.max_evals)
     finally:
         if writer:
             writer.close()
@@ -232,23 +229,28 @@ class TaskRun:
         return out
 
 
-def run_task(task, folder: Path, optimizer: str, space_name: str, budget_s: float, seed: int, *,
-             notes: str | None = None, **kwargs: Any) -> TaskRun:
+def run_notes(config: RunConfig) -> str:
+    """A solution's ``notes``: what ran."""
+    return (f"drake_bpo {config.optimizer} on {config.space}, seed {config.seed}, budget {config.budget_s:g} s CPU"
+            + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations"))
+
+
+def run_task(task, folder: Path, config: RunConfig, *, notes: str | None = None, **kwargs: Any) -> TaskRun:
     """:func:`solve_task` with its trace at ``folder/trace.csv``, then, on success, the best solution
     written to ``folder/solution.json`` (its ``computation_time`` the run's CPU seconds, its notes
-    ``notes`` or what ran) and validated from scratch. ``kwargs`` are :func:`solve_task`'s."""
+    ``notes`` or what ran, the run configuration whole) and validated from scratch. ``kwargs`` are
+    :func:`solve_task`'s."""
     from drake_bpo.solution import write_solution
     from drake_bpo.validate import validate
 
     folder = Path(folder)
-    result, solver = solve_task(task, optimizer, space_name, budget_s, seed, trace_path=folder / TRACE_FILE,
-                                **kwargs)
+    result, solver = solve_task(task, config, trace_path=folder / TRACE_FILE, **kwargs)
     run = TaskRun(result, solver)
     if result.stopped == "unreachable":
         run.unreachable = [g.sentence() for g in solver.precheck.unreachable]
     if result.success:
-        notes = notes or f"drake_bpo {optimizer} on {space_name}, seed {seed}, budget {budget_s:g} s CPU"
-        run.solution = replace(result.best.to_solution(solver), computation_time=result.cpu_time, notes=notes)
+        run.solution = replace(result.best.to_solution(solver), computation_time=result.cpu_time,
+                               notes=notes or run_notes(config), config=config.to_json())
         write_solution(run.solution, folder / SOLUTION_FILE)
         run.report = validate(task, run.solution, robot=solver.spec)
     return run

@@ -91,7 +91,12 @@ def test_solve_records_the_solver_section_and_applies_it(tmp_path):
     task = load_task(example_task_path("simple_1"))
     plain = solve_dummy(tmp_path / "plain")
     longer = solve_dummy(tmp_path / "dwell", "--params", str(write(tmp_path, "solver:\n  dwell: 0.3\n")))
-    assert "solver" not in plain and longer["solver"] == {"dwell": 0.3}
+    # run.json holds the solver's options whole, in its configuration
+    from drake_bpo.solver import SolverOptions
+
+    assert plain["config"]["solver"]["dwell"] == SolverOptions().dwell and longer["config"]["solver"]["dwell"] == 0.3
+    assert {k: v for k, v in longer["config"]["solver"].items() if k != "dwell"} == \
+        {k: v for k, v in plain["config"]["solver"].items() if k != "dwell"}
     # the same base and tour, each goal's dwell 0.2 s longer (the cycle is aligned to the task's time step)
     assert longer["base_params"] == plain["base_params"]
     extra = longer["best_cost_s"] - plain["best_cost_s"]

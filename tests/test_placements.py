@@ -195,9 +195,11 @@ def test_the_robust_score_is_the_cycle_time_plus_the_failed_share_of_the_penalty
 
 
 def test_sgd_runs_with_the_robust_objective_and_sees_its_score(task):
+    from drake_bpo.run_config import RunConfig
     from drake_bpo.task_run import solve_task
 
-    result, solver = solve_task(task, "sgd", "xyz", 4.0, 1, objective=RobustSettings(probes=2), quiet=True)
+    config = RunConfig(optimizer="sgd", budget_s=4.0, seed=1, objective="robust", robust=RobustSettings(probes=2))
+    result, solver = solve_task(task, config, quiet=True)
     assert isinstance(solver, TaskSolver) and result.trace
     for r in result.trace:
         assert r["score"] >= r["cost"] if r["success"] else r["score"] == r["cost"]

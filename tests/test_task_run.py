@@ -7,12 +7,13 @@ import math
 
 from drake_bpo.generate import example_task_path
 from drake_bpo.task import load_task
+from drake_bpo.run_config import RunConfig
 from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
 
 def test_run_task_writes_trace_and_a_validated_solution(tmp_path):
     task = load_task(example_task_path("simple_1"))
-    run = run_task(task, tmp_path, "random", "xyz", 6.0, 2, failure_cost=20.0)
+    run = run_task(task, tmp_path, RunConfig(optimizer="random", budget_s=6.0, seed=2))
     figures = run.summary(20.0)
     assert (tmp_path / TRACE_FILE).is_file() and figures["n_evals"] == len(run.result.trace) > 0
     assert figures["success"] == run.result.success
@@ -34,7 +35,7 @@ def test_bench_and_solve_report_the_same_run_alike(tmp_path):
 
     path = example_task_path("simple_1")
     rec = run_one(RunSpec(path, "dummy", "xyz", 1, 20.0, 20.0), tmp_path / "bench")
-    run = run_task(load_task(path), tmp_path / "solve", "dummy", "xyz", 20.0, 1, failure_cost=20.0)
+    run = run_task(load_task(path), tmp_path / "solve", RunConfig(optimizer="dummy", budget_s=20.0, seed=1))
     figures = run.summary(20.0)
     assert rec["status"] == "ok" and rec["success"] and figures["success"]
     assert rec["best_cost"] == figures["best_cost"] and rec["best_eval"] == figures["best_eval"] == 0
@@ -49,9 +50,10 @@ def test_read_trace_types_the_rows_and_keeps_what_a_killed_run_wrote(tmp_path):
     from drake_bpo.task_run import read_trace
 
     task = load_task(example_task_path("simple_1"))
-    run = run_task(task, tmp_path, "random", "xyz", 2.0, 3, failure_cost=20.0)
+    # counted in evaluations, not cut by a budget a loaded machine spends on building the scene
+    run = run_task(task, tmp_path, RunConfig(optimizer="random", budget_s=120.0, seed=3, max_evals=4))
     rows = read_trace(tmp_path / TRACE_FILE)
-    assert len(rows) == len(run.result.trace)
+    assert len(rows) == len(run.result.trace) == 4 and run.result.stopped == "max_evals"
     for a, b in zip(rows, run.result.trace):
         assert (a["eval"], a["success"], a["stage"], a["reason"]) == (b["eval"], b["success"], b["stage"], b["reason"])
         assert a["cost"] == b["cost"] and a["score"] == b["score"]

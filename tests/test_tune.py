@@ -13,7 +13,7 @@ from drake_bpo.generate import example_task_path
 from drake_bpo.optimizers.bo import ACQ_OPTIMIZERS as BO_ACQ_OPTIMIZERS
 from drake_bpo.optimizers.bo import ASK_STRATEGIES as BO_ASK_STRATEGIES
 from drake_bpo.optimizers.bo import INITIAL_POINT_GENERATORS as BO_INITIAL_POINT_GENERATORS
-from drake_bpo.study.tune import SolveEvaluator, TaskScore, search_space, task_solver, tune
+from drake_bpo.study.tune import SolveEvaluator, TaskScore, search_space, task_solver, tune, tuning_config
 
 GA_CROSSOVER = ("single_point", "two_points")  # the study's choices
 
@@ -113,7 +113,7 @@ def test_unknown_optimizer_has_no_space():
 def space_and_solver():
     from drake_bpo.space import make_space
 
-    task, solver = task_solver(TASKS[0], 20.0)
+    task, solver = task_solver(TASKS[0], tuning_config("random", "xyz", 0.3, 20.0, 1))
     return make_space("xyz", task), solver
 
 
@@ -179,8 +179,8 @@ def test_tiny_sgd_tuning_end_to_end(tmp_path):
 
 
 def test_the_evaluator_shares_one_solver_and_its_trials_do_not_depend_on_each_other():
-    task, solver = task_solver(TASKS[1], 20.0)
-    assert task_solver(TASKS[1], 20.0)[1] is solver  # built once per process
+    task, solver = task_solver(TASKS[1], tuning_config("random", "xyz", 0.3, 20.0, 5))
+    assert task_solver(TASKS[1], tuning_config("ga", "xyz", 1.0, 20.0, 9))[1] is solver  # built once per process
     first = SolveEvaluator("random", "xyz", 0.3, 20.0, seed=5)
     score = first(TASKS[1], {})
     SolveEvaluator("random", "xyz", 0.3, 20.0, seed=9)(TASKS[1], {})  # another trial in between

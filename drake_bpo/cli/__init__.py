@@ -14,6 +14,7 @@ finished run. A closed stdout (``| head``) ends the command quietly.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -61,18 +62,18 @@ def cmd_inspect(args: argparse.Namespace) -> int:
             continue
         print(task.summary())
         if args.reach:
-            print(_reach_report(task, robot))
+            print(_reach_report(task, robot, args))
     return 1 if bad else 0
 
 
-def _reach_report(task, robot) -> str:
+def _reach_report(task, robot, args: argparse.Namespace) -> str:
     """``inspect --reach``: the reachability precheck of the solver's scene, one line per goal."""
     from drake_bpo.meshes import prepare
-    from drake_bpo.solver import TaskSolver
+    from drake_bpo.run_config import build_solver, from_args
 
     task.require_supported()
     prepare(task, say=say)
-    pc = TaskSolver(task, robot).precheck
+    pc = build_solver(from_args(args), task, robot=robot).precheck
     verdict = ("every goal can be reached by the geometry rigid to the TCP" if pc.feasible else
                f"{len(pc.unreachable)} goal(s) cannot be reached from any base")
     return f"reachability ({pc.cpu_time:.2f} s CPU): {verdict}\n{pc.report()}"
@@ -131,8 +132,8 @@ def _base_pose(values: list[float]):
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from drake_bpo.meshes import prepare
+    from drake_bpo.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
     from drake_bpo.solution import load_solution, write_solution
-    from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
 
     problem = usage_problem(failure_cost=args.failure_cost)
@@ -141,14 +142,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if problem:
         print(f"drake-bpo evaluate: error: {problem}", file=sys.stderr)
         return 2
+    solution = load_solution(args.base_of) if args.base_of is not None else None
+    config = reevaluation_config(args, solution, args.base_of)
+    if isinstance(config, str):
+        print(f"drake-bpo evaluate: error: {config}", file=sys.stderr)
+        return 2
+    if solution is not None and solution.config is not None:
+        say(describe_reevaluation(config, args.base_of))
     task = load_task(args.task)
     prepare(task, say=say)
-    solver = TaskSolver(task, robot_of(args), options=SolverOptions(failure_cost=args.failure_cost,
-                                                                     goal_order=args.goal_order))
-    if args.base_of is not None:
-        X_WB = load_solution(args.base_of).X_WB
-    else:
-        X_WB = _base_pose(args.base)
+    solver = build_solver(config, task, source=args.base_of, key=SOLUTION_CONFIG_KEY)
+    X_WB = solution.X_WB if solution is not None else _base_pose(args.base)
     result = solver.evaluate(X_WB)
     if args.json:
         print(json.dumps(result.summary_dict(), indent=2))
@@ -157,7 +161,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.out and result.success:
         try:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            write_solution(result.to_solution(solver), args.out)
+            write_solution(dataclasses.replace(result.to_solution(solver), config=config.to_json()), args.out)
         except OSError as e:
             print(f"drake-bpo evaluate: error: --out {args.out}: {e.strerror or e}", file=sys.stderr)
             return 1
@@ -186,8 +190,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_robustness(args: argparse.Namespace) -> int:
     from drake_bpo.meshes import prepare
     from drake_bpo.placements import robustness, robustness_text
+    from drake_bpo.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
     from drake_bpo.solution import load_solution
-    from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
 
     task = load_task(args.task)
@@ -195,9 +199,15 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if solution.task_id != task.id:
         raise InputError(args.solution, "taskID", f"the solution is for task {solution.task_id!r}, but "
                                                   f"{args.task} is task {task.id!r}")
+    config = reevaluation_config(args, solution, args.solution)
+    if isinstance(config, str):
+        print(f"drake-bpo robustness: error: {config}", file=sys.stderr)
+        return 2
+    if solution.config is not None:
+        say(describe_reevaluation(config, args.solution))
     task.require_supported()
     prepare(task, say=say)
-    solver = TaskSolver(task, robot_of(args), options=SolverOptions(goal_order=args.goal_order))
+    solver = build_solver(config, task, source=args.solution, key=SOLUTION_CONFIG_KEY)
     rob = robustness(task, solution, solver, samples=args.samples, position_error=args.position_error,
                      angle_error=args.angle_error, seed=args.seed, margin=args.margin)
     if args.json:
@@ -326,6 +336,12 @@ def _robot_arguments(s: argparse.ArgumentParser) -> None:
                         "(repeatable)")
 
 
+def _solver_params_argument(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--params", type=Path, default=None, metavar="FILE.yaml",
+                   help="a YAML file whose solver: section sets the solver's options (any other section is an "
+                        "error); not with a solution that records its run's settings")
+
+
 def _goal_order_argument(s: argparse.ArgumentParser) -> None:
     s.add_argument("--goal-order", choices=["task", "file"], default="task",
                    help="task: choose the order of the goals where the task leaves it free (default); "
@@ -373,6 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=None, help="write the solution (CoBRA format) on success")
     s.add_argument("--overwrite", action="store_true", help="let --out replace an existing file")
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
+    _solver_params_argument(s)
     _goal_order_argument(s)
     s.set_defaults(func=cmd_evaluate)
     _robot_arguments(s)
@@ -396,6 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1, help="seed (default 1)")
     s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
     s.add_argument("--params", type=Path, default=None, help="YAML file of optimizer hyperparameters")
+    s.add_argument("--config", type=Path, default=None, metavar="RUN.json",
+                   help="rerun the run whose configuration this file holds (a run.json, a solution, a benchmark "
+                        "record): its task, robot, optimizer, seed, settings; only --max-evals and --budget may "
+                        "change beside it")
+    s.add_argument("--max-evals", type=_whole(1), default=None, metavar="N",
+                   help="stop after N evaluations (with a budget large enough, the same seed gives the same "
+                        "trace, row for row)")
     s.add_argument("--out", type=Path, default=None,
                    help="output folder (default out/solve/<task>-<optimizer>-<space>-s<seed>, with a -2, -3, ... "
                         "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
@@ -421,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--margin", type=_distance, default=0.0, metavar="M",
                    help="clearance [m] the unchanged trajectory must keep (default 0: contact only)")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
+    _solver_params_argument(s)
     _goal_order_argument(s)
     s.set_defaults(func=cmd_robustness)
     _robot_arguments(s)
@@ -491,6 +516,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _given(parser: argparse.ArgumentParser, command: str, argv: list[str]) -> set[str]:
+    """The destinations of the options given on ``command``'s command line (not left at their defaults):
+    the command's arguments parsed again onto a namespace whose every attribute is a sentinel."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    unset = object()
+    rest = argv[argv.index(command) + 1:] if command in argv else argv
+    dests = {a.dest for a in sub._actions if a.dest != argparse.SUPPRESS}
+    ns = argparse.Namespace(**{d: unset for d in dests})
+    sub.parse_known_args(rest, ns)
+    return {d for d in dests if getattr(ns, d) is not unset}
+
+
 def _terminate_as_interrupt(signum, frame) -> None:
     """SIGTERM handler: stop the way Ctrl-C does (KeyboardInterrupt), so that finished work is kept."""
     raise KeyboardInterrupt
@@ -499,6 +536,7 @@ def _terminate_as_interrupt(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.given = _given(parser, args.command, sys.argv[1:] if argv is None else list(argv))
     if getattr(args, "robot", None) is None and any(getattr(args, k, None) for k in ("tcp", "limits", "package_path")):
         parser.error("--tcp, --limits and --package-path need --robot")
     previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)

@@ -7,8 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from drake_bpo.cli.common import robot_arguments, robot_of, say, usage_error, usage_problem
-from drake_bpo.config import load_params, load_solver_settings
+from drake_bpo.cli.common import say, usage_error, usage_problem
 from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
 # the modules that load Drake or numpy are imported inside the functions: the CLI imports light
@@ -49,57 +48,82 @@ def output_folder(given: Path | None, default: Path, *, overwrite: bool = False)
     return out
 
 
+#: solve's settings that ``--config`` may replace (the budget: a rerun on another machine may want its own)
+CONFIG_OVERRIDES = {"max_evals": "max_evals", "budget": "budget_s"}
+
+
+def solve_config(args, prog: str):
+    """The run configuration of ``solve``'s arguments (``drake_bpo.run_config.from_args``), or of
+    ``--config FILE`` with ``--max-evals`` and ``--budget`` given beside it; a str saying what is wrong
+    with the command line (another setting given beside ``--config``)."""
+    from dataclasses import replace
+
+    from drake_bpo.run_config import from_args, load_run_config
+
+    if args.config is None:
+        return from_args(args).check(args.params)
+    given = getattr(args, "given", set())
+    clash = sorted(given - {"config", "task", "out", "overwrite", "no_progress", "report", *CONFIG_OVERRIDES})
+    if clash:
+        flags = ", ".join("--" + name.replace("_", "-") for name in clash)
+        return f"{flags}: set by the run configuration of --config {args.config} (only --max-evals and --budget " \
+               f"may change beside it; edit a copy of the file for more)"
+    config = load_run_config(args.config)
+    changes = {attr: getattr(args, name) for name, attr in CONFIG_OVERRIDES.items() if name in given}
+    if args.task is not None:
+        changes["task"] = str(Path(args.task).resolve())
+    return replace(config, **changes).check(args.config)
+
+
 def solve_cli(args) -> int:
     """``drake-bpo solve``: see ``drake-bpo solve --help``."""
     from drake_bpo.optimizers.base import optimizer_names
-    from drake_bpo.task import load_task
+    from drake_bpo.run_config import versions
 
-    names = optimizer_names()
     prog = "drake-bpo solve"
+    names = optimizer_names()
     if args.optimizer not in names:
         return usage_error(prog, f"unknown optimizer {args.optimizer!r}; choose one of {names}")
     problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
     if problem:
         return usage_error(prog, problem)
-    if args.task is None:
-        from drake_bpo.generate import example_task_path
-
-        args.task = example_task_path()
-    task = load_task(args.task)
+    config = solve_config(args, prog)
+    if isinstance(config, str):
+        return usage_error(prog, config)
+    if args.config is not None:
+        print(f"the run configuration of {args.config}", file=sys.stderr)
+    task = config.load_task(None, args.config)
+    task_file = config.task or str(task_path_of(config))
     task.require_supported()
-    params = load_params(args.params, args.optimizer)
-    solver_settings = load_solver_settings(args.params)
-    out = output_folder(args.out, default_solve_folder(args.task, args.optimizer, args.space, args.seed),
+    out = output_folder(args.out, default_solve_folder(Path(task_file), config.optimizer, config.space, config.seed),
                         overwrite=args.overwrite)
     if isinstance(out, str):
         return usage_error(prog, out)
     progress = (not args.no_progress) and sys.stderr.isatty()
-    objective = robust_settings(args)
-    print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
-          f"budget {args.budget:g} s CPU, seed {args.seed}, objective {args.objective}")
-    notes = f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU"
-    run = run_task(task, out, args.optimizer, args.space, args.budget, args.seed, notes=notes,
-                   failure_cost=args.failure_cost, params=params, progress=progress, goal_order=args.goal_order,
-                   quiet=args.no_progress, objective=objective, precheck=not args.no_precheck, robot=robot_of(args),
-                   solver_settings=solver_settings)
+    print(f"task {task.id} ({task_file}); optimizer {config.optimizer}, space {config.space}, "
+          f"budget {config.budget_s:g} s CPU" + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations")
+          + f", seed {config.seed}, objective {config.objective}")
+    robot = config.load_robot(args.config)
+    for line in getattr(robot, "assumptions", ()):
+        say(line)
+    run = run_task(task, out, config, progress=progress, quiet=args.no_progress, robot=robot)
     result, solver = run.result, run.solver
-    robot_args = robot_arguments(args)
-    summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
-                               "goal_order": args.goal_order,
-                               "space": args.space, "seed": args.seed, "budget_s": args.budget,
-                               "params": params, **({"solver": solver_settings} if solver_settings else {}),
-                               "evaluations": len(result.trace), "stopped": result.stopped,
+    summary: dict[str, Any] = {"task": task.id, "task_file": task_file, "optimizer": config.optimizer,
+                               "goal_order": config.solver.goal_order,
+                               "space": config.space, "seed": config.seed, "budget_s": config.budget_s,
+                               "params": config.params, "evaluations": len(result.trace), "stopped": result.stopped,
                                "cpu_s": result.cpu_time, "success": result.success,
-                               "objective": args.objective,
-                               "robust_objective": objective.to_json() if objective else None,
-                               **({"robot": robot_args} if robot_args else {})}
+                               "objective": config.objective,
+                               "robust_objective": config.robust_objective.to_json() if config.robust_objective else None,
+                               **({"robot": config.robot.load_arguments()} if config.robot.urdf else {}),
+                               "config": config.to_json(), "versions": versions()}
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
     if result.stopped == "unreachable":
         summary["unreachable"] = run.unreachable
         write_run_json(out, summary)
         for line in run.unreachable:
-            print(f"{prog}: {args.task}: {line}", file=sys.stderr)
+            print(f"{prog}: {task_file}: {line}", file=sys.stderr)
         print(f"{prog}: nothing to search: no base pose can reach every goal (the reachability precheck, "
               f"{solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
         return 1
@@ -108,18 +132,18 @@ def solve_cli(args) -> int:
         print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
               f"trace in {out / TRACE_FILE}", file=sys.stderr)
         return 1
-    best, report, figures = result.best, run.report, run.summary(args.failure_cost)
+    best, report, figures = result.best, run.report, run.summary(config.failure_cost)
     summary.update({"best_cost_s": figures["best_cost"], "best_score_s": figures["best_score"],
                     "best_eval": figures["best_eval"], "best_cpu_s": figures["best_cpu_s"],
                     "first_success_cpu_s": figures["first_success_cpu_s"], "base_params": figures["best_params"],
                     "valid": report.valid, "invalid_reasons": report.reasons})
     xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
-    score = f" (score {best.objective:.3f} s)" if args.objective != "plain" else ""
+    score = f" (score {best.objective:.3f} s)" if config.objective != "plain" else ""
     print(f"best cycle time {best.cost:.3f} s{score}, found at evaluation {figures['best_eval'] + 1} of "
           f"{len(result.trace)} after {figures['best_cpu_s']:.1f} s CPU; base at ({xyz}) m")
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
           f"validator: {'valid' if report.valid else 'INVALID'}")
-    placements = solve_placements(args, task, solver, result, best, run.solution, report, out, notes)
+    placements = solve_placements(config, task, solver, result, best, run.solution, report, out)
     summary.update(placements)
     write_run_json(out, summary)
     extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
@@ -138,33 +162,28 @@ def write_run_json(out: Path, summary: dict[str, Any]) -> None:
     write_json_atomic(out / "run.json", summary)
 
 
-def robust_settings(args):
-    """The robust objective's settings of ``solve``'s arguments, None for ``--objective plain``."""
-    from drake_bpo.placements import RobustSettings
+def task_path_of(config) -> Path:
+    """The task file of a configuration (None: the bundled example)."""
+    from drake_bpo.generate import example_task_path
 
-    if args.objective == "plain":
-        return None
-    return RobustSettings(probes=args.robust_probes, penalty_s=args.robust_penalty,
-                          position_error_m=args.position_error, angle_error_deg=args.angle_error,
-                          seed=args.robust_seed)
+    return Path(config.task) if config.task else example_task_path()
 
 
-def solve_placements(args, task, solver, result, best, solution, report, out: Path, notes: str) -> dict[str, Any]:
+def solve_placements(config, task, solver, result, best, solution, report, out: Path) -> dict[str, Any]:
     """``solve``'s placements (after the budget): the ``--top`` distinct best bases of the trace, the
     alternatives' solutions written and validated, the robustness of each; printed as a table, returned
     as run.json's ``placements`` and ``top`` keys."""
-    from drake_bpo.placements import (RobustnessSettings, TopSettings, alternatives, distinct_top, placement_of,
-                                      placements_table, robustness)
+    from drake_bpo.placements import alternatives, distinct_top, placement_of, placements_table, robustness
     from drake_bpo.space import make_space
 
-    top = TopSettings(args.top, args.top_distance, args.top_angle)
-    rows = distinct_top(result.trace, args.space, top.k, top.distance_m, top.angle_deg)
+    top = config.top
+    rows = distinct_top(result.trace, config.space, top.k, top.distance_m, top.angle_deg)
     first = placement_of(1, rows[0], best.X_WB, best.cost, best.cost)
     first.solution, first.valid, first.invalid_reasons = "solution.json", report.valid, list(report.reasons)
-    found = [(first, solution)] + alternatives(task, solver, make_space(args.space, task), rows[1:], best.cost, out,
-                                               notes=notes, computation_time=result.cpu_time, say=say)
-    rob = RobustnessSettings(args.robust_samples, args.position_error, args.angle_error, args.robust_seed,
-                             args.unchanged_margin)
+    found = [(first, solution)] + alternatives(task, solver, make_space(config.space, task), rows[1:], best.cost, out,
+                                               notes=solution.notes, computation_time=result.cpu_time, say=say,
+                                               config=solution.config)
+    rob = config.robustness
     if rob.samples:
         for p, sol in found:
             if sol is None:
@@ -173,6 +192,6 @@ def solve_placements(args, task, solver, result, best, solution, report, out: Pa
             p.robustness = robustness(task, sol, solver, samples=rob.samples, position_error=rob.position_error_m,
                                       angle_error=rob.angle_error_deg, seed=rob.seed, margin=rob.margin_m)
     placements = [p for p, _ in found]
-    print(placements_table(placements, top, args.space))
+    print(placements_table(placements, top, config.space))
     return {"placements": [p.to_json() for p in placements],
             "top": {"k": top.k, "found": len(placements), "distance_m": top.distance_m, "angle_deg": top.angle_deg}}

@@ -134,11 +134,21 @@ class RunSpec:
 
     def load_robot(self):
         """The run's robot: a :class:`drake_bpo.urdf_robot.UrdfRobot`, or None for the modular robot."""
-        if not self.robot:
-            return None
-        from drake_bpo.urdf_robot import load_robot
+        return self.config().load_robot()
 
-        return load_robot(**self.robot)
+    def config(self):
+        """The run's :class:`~drake_bpo.run_config.RunConfig`, what the run is made of and its record
+        carries (this spec is the grid's key of it: its id, its place in the results folder)."""
+        from drake_bpo.config import solver_options
+        from drake_bpo.run_config import RobotConfig, RunConfig, file_sha256
+
+        robot = RobotConfig.of_urdf(self.robot.get("path"), self.robot.get("tcp"), self.robot.get("limits"),
+                                    self.robot.get("package_paths") or ()) if self.robot else RobotConfig()
+        return RunConfig(task=str(self.task_file.resolve()), task_sha256=file_sha256(self.task_file),
+                         optimizer=self.optimizer, params=dict(self.params), space=self.space,
+                         budget_s=self.budget_s, seed=self.seed, robot=robot,
+                         solver=solver_options(self.solver, failure_cost=self.failure_cost,
+                                               goal_order=self.goal_order))
 
     @property
     def task_id(self) -> str | None:

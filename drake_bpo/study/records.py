@@ -32,6 +32,7 @@ from typing import Any
 
 from drake_bpo.errors import DrakeBpoError
 from drake_bpo.files import write_atomic
+from drake_bpo.run_config import versions
 from drake_bpo.study.grid import RunSpec, load_plugins, task_set
 from drake_bpo.task_run import run_task
 
@@ -48,7 +49,7 @@ RUN_COLUMNS = (
     "run_id", "task_id", "task_file", "task_set", "optimizer", "space", "seed", "budget_s", "failure_cost",
     "goal_order", "params", "status", "error", "success", "best_cost", "first_success_cpu_s", "best_cpu_s", "best_eval",
     "n_evals", "cpu_s", "wall_s", "stopped", "valid", "invalid_reasons", "best_params", "exitcode",
-    "hostname", "pid", "started", "finished", "unreachable", "robot",
+    "hostname", "pid", "started", "finished", "unreachable", "robot", "versions", "config",
 )
 
 
@@ -80,6 +81,7 @@ def _base_record(spec: RunSpec) -> dict[str, Any]:
         "stopped": "", "valid": None, "invalid_reasons": "", "best_params": "", "exitcode": None,
         "hostname": socket.gethostname(), "pid": os.getpid(), "unreachable": "",
         "robot": Path(spec.robot["path"]).name if spec.robot else "",
+        "versions": json.dumps(versions(), sort_keys=True),  # config: set by the run (_perform)
     })
     return rec
 
@@ -160,9 +162,9 @@ def _perform(spec: RunSpec, folder: Path, rec: dict) -> None:
     task = load_task(spec.task_file)
     rec["task_id"], rec["task_set"] = task.id, task_set(task)
     task.require_supported()
-    run = run_task(task, folder, spec.optimizer, spec.space, spec.budget_s, spec.seed,
-                   failure_cost=spec.failure_cost, params=spec.params, goal_order=spec.goal_order,
-                   robot=spec.load_robot(), solver_settings=spec.solver)
+    config = spec.config()
+    rec["config"] = json.dumps(config.to_json(), sort_keys=True)
+    run = run_task(task, folder, config)
     if run.result.stopped == "interrupted":
         raise KeyboardInterrupt
     if run.result.stopped == "unreachable":  # the precheck: no base reaches some goal, nothing was searched

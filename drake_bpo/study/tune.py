@@ -84,39 +84,54 @@ class TaskScore:
 #: an evaluation function: (task path, hyperparameters) -> TaskScore (or just the cost [s])
 Evaluate = Callable[[Path, dict], "TaskScore | float"]
 
-#: (resolved task path, failure cost) -> (Task, TaskSolver), built once per process
-_SOLVERS: dict[tuple[str, float], tuple[Any, Any]] = {}
+#: (resolved task path, the solver's options as JSON) -> (Task, TaskSolver), built once per process
+_SOLVERS: dict[tuple[str, str], tuple[Any, Any]] = {}
 
 
-def task_solver(path: Path, failure_cost: float):
-    """The (Task, TaskSolver) of a task file, built once per process and reused (scenes are costly)."""
-    key = (str(Path(path).resolve()), float(failure_cost))
+def tuning_config(optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
+    """The run configuration of a tuning's runs (``drake_bpo.run_config.RunConfig``, the one every
+    command runs by): the trial's hyperparameters and the task go in per run."""
+    from drake_bpo.config import solver_options
+    from drake_bpo.run_config import RunConfig
+
+    return RunConfig(optimizer=optimizer, space=space, budget_s=float(budget_s), seed=int(seed),
+                     solver=solver_options(failure_cost=float(failure_cost)))
+
+
+def task_solver(path: Path, config):
+    """The (Task, TaskSolver) of a task file for ``config`` (``drake_bpo.run_config.build_solver``),
+    built once per process and reused (scenes are costly)."""
+    import json
+
+    key = (str(Path(path).resolve()), json.dumps(config.to_json()["solver"], sort_keys=True))
     if key not in _SOLVERS:
-        from drake_bpo.solver import SolverOptions, TaskSolver
+        from drake_bpo.run_config import build_solver
         from drake_bpo.task import load_task
 
         task = load_task(path)
         task.require_supported()
-        _SOLVERS[key] = (task, TaskSolver(task, options=SolverOptions(failure_cost=failure_cost)))
+        _SOLVERS[key] = (task, build_solver(config, task))
     return _SOLVERS[key]
 
 
 class SolveEvaluator:
     """The real evaluation: one ``solve_task`` run of the optimizer on a task with the given
-    hyperparameters, its budget ``budget_s`` [s] of CPU time.
+    hyperparameters, its budget ``budget_s`` [s] of CPU time (:func:`tuning_config`).
 
     The task's solver is shared across trials (see :func:`task_solver`); it keeps no state between
     evaluations (a base pose's cost is a function of the pose), so trials stay independent of each
     other and of their order."""
 
     def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
-        self.optimizer, self.space = optimizer, space
-        self.budget_s, self.failure_cost, self.seed = float(budget_s), float(failure_cost), int(seed)
+        self.config = tuning_config(optimizer, space, budget_s, failure_cost, seed)
+        self.failure_cost = float(failure_cost)
 
     def __call__(self, path: Path, params: dict) -> TaskScore:
-        task, solver = task_solver(path, self.failure_cost)
-        result, _ = solve_task(task, self.optimizer, self.space, self.budget_s, self.seed,
-                               failure_cost=self.failure_cost, params=params, solver=solver)
+        from dataclasses import replace
+
+        task, solver = task_solver(path, self.config)
+        config = replace(self.config, task=str(Path(path).resolve()), params=dict(params))
+        result, _ = solve_task(task, config, solver=solver)
         if result.stopped == "interrupted":  # run() keeps the best so far on Ctrl-C; a tuning must stop
             raise KeyboardInterrupt
         cost = result.best_cost if result.best is not None else self.failure_cost
@@ -207,6 +222,7 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
         "n_complete": counts.get("complete", 0),
         "n_pruned": counts.get("pruned", 0),
         **(provenance or {}),
+        **({"config": {**provenance["config"], "params": params}} if provenance and "config" in provenance else {}),
         "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     header = (f"# drake_bpo tune: best {optimizer} hyperparameters of study {study.study_name!r}\n"
@@ -289,9 +305,14 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
     # constant liar: parallel workers see each other's running trials as bad and spread out
     study.sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
 
+    from drake_bpo.run_config import versions
+
     provenance = {"tasks": [str(t) for t in tasks], "n_tasks": len(tasks), "tasks_digest": config["tasks_digest"],
                   "budget_s": float(budget_s), "space": space, "failure_cost": float(failure_cost),
-                  "seed": int(seed), "storage": _redact(url)}
+                  "seed": int(seed), "storage": _redact(url),
+                  # the runs' configuration (its params: the best trial's, set by export_best), what ran them
+                  "config": tuning_config(optimizer, space, budget_s, failure_cost, seed).to_json(),
+                  "versions": versions()}
     yaml_path = out_dir / f"best_{optimizer}.yaml"
 
     def objective(trial) -> float:
