@@ -57,15 +57,18 @@ def yaml_loader():
     return Loader
 
 
-def read_yaml(path: Path) -> Any:
-    """The YAML file at ``path`` (YAML 1.2 floats, see :func:`yaml_loader`); InputError naming the file
-    when it cannot be read or parsed."""
+def read_yaml(path: Path, error: type[InputError] = InputError) -> Any:
+    """The YAML file at ``path`` (YAML 1.2 floats, see :func:`yaml_loader`); ``error`` (an InputError)
+    naming the file, in one line, when it cannot be read or parsed."""
     try:
         return yaml.load(Path(path).read_text(), Loader=yaml_loader())  # noqa: S506 - a SafeLoader subclass
     except OSError as e:
-        raise InputError(path, "", f"cannot read: {e.strerror or e}") from None
+        raise error(path, "", f"cannot read: {e.strerror or e}") from None
     except yaml.YAMLError as e:
-        raise InputError(path, "", f"malformed YAML: {e}") from None
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        what = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise error(path, "", f"malformed YAML{where}: {what}") from None
 
 
 def _mapping(path: Path | None) -> dict:

@@ -44,6 +44,11 @@ TOP_K, TOP_DISTANCE_M, TOP_ANGLE_DEG = 3, 0.10, 15.0
 ROBUST_SAMPLES, POSITION_ERROR_M, ANGLE_ERROR_DEG, ROBUST_SEED = 32, 0.01, 1.0, 0
 #: defaults of the robust objective: probes per successful candidate, penalty [s] per failed share
 ROBUST_PROBES, ROBUST_PENALTY_S = 4, 5.0
+#: the most the commands take (bounded work for any input): mounting errors per reported base (each a full
+#: solve and a validation, ~0.3 s: 1000 take minutes), probes per candidate of the robust objective, placements
+MAX_ROBUST_SAMPLES, MAX_ROBUST_PROBES, MAX_TOP = 1000, 100, 100
+#: the largest mounting error the commands take: ±position [m], ±angle [deg] (beyond, it is another base)
+MAX_POSITION_ERROR_M, MAX_ANGLE_ERROR_DEG = 1.0, 180.0
 #: how far [s] a re-evaluated alternative's cycle time may differ from its trace row
 REPRODUCE_TOL_S = 1e-6
 

@@ -100,7 +100,8 @@ def read_solve_folder(folder: str | Path, *, task: Task | str | Path | None = No
 
     Raises:
         InputError: naming the file and the field: no such folder, no or malformed run.json, a run
-            without success, a missing or unreadable task or solution file, a malformed trace.csv.
+            without success, a missing or unreadable task or solution file, a malformed trace.csv or one
+            with fewer rows than run.json's ``evaluations``.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -124,6 +125,11 @@ def read_solve_folder(folder: str | Path, *, task: Task | str | Path | None = No
     if placements is None:
         placements = [_single_placement(run, run_json, best)]
     trace = read_trace(folder / "trace.csv")
+    counted = run.get("evaluations")
+    if not trace or (isinstance(counted, int) and len(trace) < counted):
+        raise InputError(folder / "trace.csv", "", f"{len(trace)} evaluation rows, but run.json counts "
+                                                   f"{counted if isinstance(counted, int) else 'at least one'}: "
+                                                   "the file is cut short")
     return SolveFolder(folder, run, placements, trace, task, best)
 
 
@@ -481,7 +487,8 @@ def convergence_svg(trace: list[dict], placements: list[Placement], run: dict) -
         ax.set_xlabel("CPU time [s]")
         ax.set_ylabel("cycle time [s]")
         ax.grid(True, alpha=0.3)
-        fig.legend(fontsize=7, loc="outside lower center", ncol=4, frameon=False)
+        if any(ax.get_legend_handles_labels()[1] for ax in fig.axes):  # else matplotlib warns
+            fig.legend(fontsize=7, loc="outside lower center", ncol=4, frameon=False)
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None})
     svg = buf.getvalue()

@@ -742,21 +742,27 @@ def export_limits(spec: RobotSpec, path: str | Path | None = None, urdf: str | N
     return text
 
 
+#: the top-level keys of a limits file (:func:`export_limits`)
+LIMITS_FILE_KEYS = ("robot", "urdf", "units", "joints")
+
+
 def read_limits(path: str | Path, partial: bool = False) -> dict[str, dict[str, float]]:
     """Read a limits file (:func:`export_limits`): joint name → ``{"velocity", "acceleration", "effort"}``
     in rad/s, rad/s², N·m, in the file's (chain) order. ``partial``: a joint may leave out any of the
     three (the ``--limits`` file of a URDF robot, ``drake_bpo.urdf_robot``).
 
     Raises:
-        RobotError: naming the file and the field (``joints[i].acceleration``) when it cannot be read, a
-            field is missing, a value is not a non-negative number, or a joint name repeats.
+        RobotError: naming the file and the field (``joints[i].acceleration``) when it cannot be read (one
+            line for malformed YAML), a field is missing or unknown (a misspelt key), a value is not a
+            positive number (``.inf``: no limit), or a joint name repeats.
     """
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except OSError as e:
-        raise RobotError(path, "", f"cannot read limits file: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        raise RobotError(path, "", f"malformed YAML: {e}") from None
+    from drake_bpo.config import read_yaml
+
+    raw = read_yaml(Path(path), RobotError)  # YAML 1.2 numbers (1e9), like --params; one line when malformed
+    if isinstance(raw, dict):
+        unknown = [k for k in raw if k not in LIMITS_FILE_KEYS]
+        if unknown:
+            raise RobotError(path, str(unknown[0]), f"unknown key; a limits file has {', '.join(LIMITS_FILE_KEYS)}")
     joints = raw.get("joints") if isinstance(raw, dict) else None
     if not isinstance(joints, list) or not joints:
         raise RobotError(path, "joints", "expected a non-empty list of joints")
@@ -766,13 +772,18 @@ def read_limits(path: str | Path, partial: bool = False) -> dict[str, dict[str, 
             raise RobotError(path, f"joints[{i}].name", "expected a joint with a name")
         if j["name"] in out:
             raise RobotError(path, f"joints[{i}].name", f"joint {j['name']!r} is listed twice")
+        unknown = [k for k in j if k != "name" and k not in LIMITS_UNITS]
+        if unknown:
+            raise RobotError(path, f"joints[{i}].{unknown[0]}", f"unknown key; a joint has name, "
+                                                                f"{', '.join(LIMITS_UNITS)}")
         values = {}
         for key in LIMITS_UNITS:
             v = j.get(key)
             if partial and v is None:
                 continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
-                raise RobotError(path, f"joints[{i}].{key}", f"expected a non-negative number [{LIMITS_UNITS[key]}], but got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise RobotError(path, f"joints[{i}].{key}", f"expected a positive number [{LIMITS_UNITS[key]}], "
+                                                             f"but got {v!r}")
             values[key] = float(v)
         out[j["name"]] = values
     return out

@@ -239,7 +239,14 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
     child_bodies = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
     roots = [b for b in bodies if b.index() not in child_bodies]
     if len(roots) != 1:
-        raise RobotError(path, "link", f"expected one root link, but {[b.name() for b in roots]} have no parent joint")
+        names = [b.name() for b in roots]
+        free = [j for j in root.iter("joint") if j.find("child") is not None and j.find("child").get("link") in names]
+        if free:  # Drake leaves out a floating or planar joint: its child is loaded as a free body
+            j = free[0]
+            raise RobotError(path, f"joint[{j.get('name')}]", f"a {j.get('type')} joint (parent "
+                             f"{j.find('parent').get('link') if j.find('parent') is not None else '?'}, child "
+                             f"{j.find('child').get('link')}); drake_bpo handles one chain of revolute and fixed joints")
+        raise RobotError(path, "link", f"expected one root link, but {names} have no parent joint")
     plant.WeldFrames(plant.world_frame(), roots[0].body_frame())
     actuated = [plant.get_joint(j) for j in plant.GetJointIndices(inst) if plant.get_joint(j).num_velocities() > 0]
     revolute = [j for j in actuated if isinstance(j, RevoluteJoint)]

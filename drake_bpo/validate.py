@@ -100,30 +100,18 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
     X_WB = solution.X_WB
     if check_base_box and not task.base.contains(X_WB):
         rep.fail(f"base: base position {np.round(X_WB.translation(), 4).tolist()} m lies outside the basePlacement box")
-    if robot is not None:
-        why = robot.mismatch(solution)
-        if why:
-            rep.fail(f"robot: {why}")
-            return rep
-        spec = robot
-    elif solution.robot is not None:
-        rep.fail(f"robot: the solution is for the URDF robot {solution.robot['urdf']!r} "
-                 f"(sha256 {solution.robot['sha256'][:12]}…); give that file with --robot")
+    spec, why = robot_of_solution(solution, robot, module_set)
+    if why:
+        rep.fail(f"robot: {why}")
         return rep
-    else:
-        try:
-            spec = robot_spec(solution.module_order, module_set, source="moduleOrder")
-        except DrakeBpoError as e:
-            rep.fail(f"robot: {e}")
-            return rep
     # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
     scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, margin=margin),
                   fixed_base=X_WB)
     lim = scene.limits
     t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
-    n = scene.num_joints
-    if q.ndim != 2 or q.shape[1] != n or dq.shape != q.shape or ddq.shape != q.shape or len(t) != len(q):
-        rep.fail(f"trajectory: expected {len(t)} samples of {n} joints in q, dq, ddq, got {q.shape}, {dq.shape}, {ddq.shape}")
+    why = shape_problem(solution, scene.num_joints)
+    if why:
+        rep.fail(f"trajectory: {why}")
         return rep
     if len(t) < 2:
         rep.fail("trajectory: fewer than two samples")
@@ -145,11 +133,57 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
     _check_goals(rep, task, scene, solution, t, q, dq)
     if "tau" in task.joint_limits:
         _check_torque(rep, scene, t, q, dq, ddq)
-    _check_collisions(rep, scene, t, q, max_reasons_per_check)
+    jump = step_problem(t, q, lim)
+    if jump:  # its motion would take unbounded work to sample, and no motion within the limits makes it
+        rep.fail(f"trajectory: {jump}; its motion is not checked for collisions")
+    else:
+        _check_collisions(rep, scene, t, q, max_reasons_per_check)
     duration = float(t[-1] - t[0])
     if solution.cost_function == "cyc" and abs(solution.cost - duration) > max(1e-6, 1e-6 * duration):
         rep.fail(f"cost: reported cost {solution.cost:.4f} s differs from the trajectory's duration {duration:.4f} s")
     return rep
+
+
+def robot_of_solution(solution: Solution, robot=None, module_set=None) -> tuple[object | None, str]:
+    """The robot to check ``solution`` with and '' , or (None, why it cannot be checked): ``robot``
+    when the solution was made for it, else the solution's module order (see :func:`validate`'s
+    ``robot``)."""
+    if robot is not None:
+        why = robot.mismatch(solution)
+        return (None, why) if why else (robot, "")
+    if solution.robot is not None:
+        return None, (f"the solution is for the URDF robot {solution.robot['urdf']!r} "
+                      f"(sha256 {solution.robot['sha256'][:12]}…); give that file with --robot")
+    try:
+        return robot_spec(solution.module_order, module_set, source="moduleOrder"), ""
+    except DrakeBpoError as e:
+        return None, str(e)
+
+
+def shape_problem(solution: Solution, num_joints: int) -> str:
+    """'' when the solution's q, dq and ddq each hold one row of ``num_joints`` values per sample time,
+    else what they hold instead."""
+    t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
+    if q.ndim != 2 or q.shape[1] != num_joints or dq.shape != q.shape or ddq.shape != q.shape or len(t) != len(q):
+        return (f"expected {len(t)} samples of {num_joints} joints in q, dq, ddq, got {q.shape}, {dq.shape}, "
+                f"{ddq.shape}")
+    return ""
+
+
+def step_problem(t: np.ndarray, q: np.ndarray, lim) -> str:
+    """'' when every step of q between samples is one that a motion within the velocity and acceleration
+    limits can make (|Δq| ≤ h v_max + h² a_max / 2, the bound the limit and consistency checks imply,
+    with their slack), else the first step that is not (a jump: sampling its motion would take work that
+    grows with the jump). ``t`` [s] strictly increasing, ``q`` [rad] one row per sample."""
+    h = np.diff(t)[:, None]
+    step = np.abs(np.diff(q, axis=0))
+    bound = h * (lim.v_max[None, :] * (1 + REL) + V_ABS) + 0.5 * h * h * lim.a_max[None, :] * 1.001 + 2e-6
+    bad = ~(step <= bound)  # NaN counts as a jump
+    if not bad.any():
+        return ""
+    k, j = np.argwhere(bad)[0]
+    return (f"q of J{j + 1} jumps by {q[k + 1, j] - q[k, j]:.5g} rad between t = {t[k]:.3f} and {t[k + 1]:.3f} s, "
+            f"more than its velocity limit {lim.v_max[j]:.4g} rad/s allows in {h[k, 0]:.4g} s")
 
 
 def _check_limits(rep, t, q, dq, ddq, lim) -> None:

@@ -46,7 +46,7 @@ def task_with(tmp_path: Path, edit) -> Path:
 def test_a_negative_seed_is_a_usage_error(tmp_path):
     assert_clean_error(cli("solve", TASK, "--seed", "-5", "--budget", "1", "--out", tmp_path / "x"), 2, "--seed")
     assert_clean_error(cli("bench", "--tasks", TASK, "--seeds=-3", "--optimizers", "dummy", "--out", tmp_path / "b"),
-                       1, "--seeds")
+                       2, "--seeds")
 
 
 def test_robot_urdf_into_a_missing_folder_creates_it_like_view_html(tmp_path):

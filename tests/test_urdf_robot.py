@@ -108,7 +108,7 @@ def test_a_limits_file_gives_what_the_urdf_lacks(ur10_file, tmp_path):
     with pytest.raises(RobotError, match=r"ur10.limits.yaml: joints\[0\].name: no joint 'elbow'"):
         load_robot(ur10_file, limits=limits)
     limits.write_text(yaml.safe_dump({"joints": [{"name": "elbow_joint", "acceleration": -1.0}]}))
-    with pytest.raises(RobotError, match=r"joints\[0\].acceleration: expected a non-negative number"):
+    with pytest.raises(RobotError, match=r"joints\[0\].acceleration: expected a positive number"):
         load_robot(ur10_file, limits=limits)
 
 

@@ -115,7 +115,7 @@ def test_cli_writes_the_page(solved, tmp_path, capsys):
     assert any(b"set_animation" in m for m in _messages(out.read_text(encoding="utf-8")))
     assert main(["view", str(task.path), "--base", "0.2", "0.1", "0", "--no-wait"]) == 0
     assert "http://localhost:" in capsys.readouterr().out
-    assert main(["view", str(task.path), "--base", "1", "2", "--no-wait"]) == 1
+    assert main(["view", str(task.path), "--base", "1", "2", "--no-wait"]) == 2  # a bad argument
     assert "--base" in capsys.readouterr().err
     assert main(["view", str(example_task_path("hard_0")), str(sol), "--no-wait"]) == 1
     assert "header.ID" in capsys.readouterr().err

@@ -7,8 +7,10 @@ here, ``common.py`` what they share.
 Every command turns drake_bpo's own errors into one line on stderr and exit status 1; usage errors exit
 with status 2 (argparse). Drake's exceptions never reach the user as a traceback. Machine-readable output
 (``--json``) goes to stdout alone; messages go to stderr. SIGTERM (a batch scheduler, ``docker stop``)
-is handled like Ctrl-C: ``solve`` keeps its best so far, ``bench`` stops its workers and keeps every
-finished run. A closed stdout (``| head``) ends the command quietly.
+is handled like Ctrl-C: ``solve`` keeps its best so far and leaves run.json at any stage, ``bench`` stops
+its workers and keeps every finished run. No command replaces a file it did not write without
+``--overwrite``; ``solve`` and ``bench`` lock their output folder; every count a command takes is capped.
+A closed stdout (``| head``) ends the command quietly.
 """
 
 from __future__ import annotations
@@ -22,13 +24,14 @@ import sys
 from pathlib import Path
 
 from drake_bpo.cli.bench import bench_cli
-from drake_bpo.cli.common import robot_of, usage_problem
+from drake_bpo.cli.common import base_problem, robot_of, usage_error, usage_problem
 from drake_bpo.cli.report import report_cli
 from drake_bpo.cli.solve import solve_cli
 from drake_bpo.cli.tune import tune_cli
 from drake_bpo.cli.view import page_cli, view_cli
 from drake_bpo.console import say
 from drake_bpo.errors import DrakeBpoError, InputError
+from drake_bpo.files import replace_problem
 from drake_bpo.study.runner import expand_tasks
 
 # the library modules that load Drake or numpy are imported inside the commands that use them, so that
@@ -87,6 +90,10 @@ def cmd_robot(args: argparse.Namespace) -> int:
     robot = Robot(spec)
     print(robot.summary())
     if args.urdf:
+        problem = (replace_problem(args.urdf, "--urdf", args.overwrite)
+                   or replace_problem(limits_path(args.urdf), f"--urdf {args.urdf}: its limits file", args.overwrite))
+        if problem:
+            return usage_error("drake-bpo robot", problem)
         try:
             Path(args.urdf).parent.mkdir(parents=True, exist_ok=True)  # like view --html
             export_urdf(spec, args.urdf, capsules=args.urdf_capsules)
@@ -118,29 +125,16 @@ def cmd_prepare(args: argparse.Namespace) -> int:
 
 
 # ---- evaluate -----------------------------------------------------------------------------------------
-def _base_pose(values: list[float]):
-    from drake_bpo.space import pose_from_xyz_rotvec
-
-    if len(values) not in (3, 6):
-        raise SystemExit("drake-bpo: error: --base takes 3 numbers (x y z in m) or 6 (x y z rx ry rz, "
-                         f"axis-angle in rad), but got {len(values)}")
-    if not all(math.isfinite(v) for v in values):
-        raise SystemExit(f"drake-bpo: error: --base values must be finite numbers, but got {values}")
-    return pose_from_xyz_rotvec(values)
-
-
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from drake_bpo.meshes import prepare
     from drake_bpo.solution import load_solution, write_solution
     from drake_bpo.solver import SolverOptions, TaskSolver
     from drake_bpo.task import load_task
 
-    problem = usage_problem(failure_cost=args.failure_cost)
-    if args.out is not None and Path(args.out).exists() and not args.overwrite:
-        problem = problem or f"--out {args.out}: exists; choose another file or add --overwrite"
+    problem = (usage_problem(failure_cost=args.failure_cost) or (base_problem(args.base) if args.base else "")
+               or (replace_problem(args.out, "--out", args.overwrite) if args.out is not None else ""))
     if problem:
-        print(f"drake-bpo evaluate: error: {problem}", file=sys.stderr)
-        return 2
+        return usage_error("drake-bpo evaluate", problem)
     task = load_task(args.task)
     prepare(task, say=say)
     solver = TaskSolver(task, robot_of(args), options=SolverOptions(failure_cost=args.failure_cost,
@@ -148,7 +142,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.base_of is not None:
         X_WB = load_solution(args.base_of).X_WB
     else:
-        X_WB = _base_pose(args.base)
+        from drake_bpo.space import pose_from_xyz_rotvec
+
+        X_WB = pose_from_xyz_rotvec(args.base)
     result = solver.evaluate(X_WB)
     if args.json:
         print(json.dumps(result.summary_dict(), indent=2))
@@ -196,8 +192,10 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         raise InputError(args.solution, "taskID", f"the solution is for task {solution.task_id!r}, but "
                                                   f"{args.task} is task {task.id!r}")
     task.require_supported()
+    spec = _checked_solution(args.solution, solution, robot_of(args))
     prepare(task, say=say)
-    solver = TaskSolver(task, robot_of(args), options=SolverOptions(goal_order=args.goal_order))
+    solver = TaskSolver(task, spec, options=SolverOptions(goal_order=args.goal_order))
+    _checked_trajectory(args.solution, solution, solver.scene)
     rob = robustness(task, solution, solver, samples=args.samples, position_error=args.position_error,
                      angle_error=args.angle_error, seed=args.seed, margin=args.margin)
     if args.json:
@@ -208,6 +206,35 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print(robustness_text(rob))
         print(f"({rob['cpu_s']:.1f} s CPU)")
     return 0
+
+
+def _checked_solution(file: Path, solution, robot):
+    """The robot to move ``solution`` with (``robot``, else its module order); InputError naming
+    ``file`` when it was made for another robot, as ``validate`` says it."""
+    from drake_bpo.validate import robot_of_solution
+
+    spec, why = robot_of_solution(solution, robot)
+    if why:
+        raise InputError(file, "robot", why)
+    return spec
+
+
+def _checked_trajectory(file: Path, solution, scene) -> None:
+    """InputError naming ``file`` when the solution's trajectory does not fit ``scene``'s robot (its
+    number of joints) or jumps further between samples than the joint limits allow (unbounded work to
+    sample)."""
+    import numpy as np
+
+    from drake_bpo.validate import shape_problem, step_problem
+
+    why = shape_problem(solution, scene.num_joints)
+    if why:
+        raise InputError(file, "trajectory", why)
+    t = np.asarray(solution.t, float)
+    if np.all(np.diff(t) > 0):
+        why = step_problem(t, np.asarray(solution.q, float), scene.limits)
+        if why:
+            raise InputError(file, "trajectory.q", why)
 
 
 # ---- solve --------------------------------------------------------------------------------------------
@@ -262,38 +289,50 @@ def _at_least_zero(unit: str):
     return _checked(float, f"a number in {unit}", _finite_at_least_zero, f"a finite number >= 0 in {unit}")
 
 
-def _whole(minimum: int):
-    """argparse type: a whole number >= ``minimum``."""
-    return _checked(int, "a whole number", lambda v: v >= minimum, f"a whole number >= {minimum}")
+def _at_most(maximum: float, unit: str):
+    """argparse type: a number from 0 to ``maximum`` in ``unit``."""
+    return _checked(float, f"a number in {unit}", lambda v: 0 <= v <= maximum, f"a number from 0 to {maximum:g} {unit}")
+
+
+def _whole(minimum: int, maximum: int | None = None):
+    """argparse type: a whole number >= ``minimum`` (and <= ``maximum``, when given)."""
+    if maximum is None:
+        return _checked(int, "a whole number", lambda v: v >= minimum, f"a whole number >= {minimum}")
+    return _checked(int, "a whole number", lambda v: minimum <= v <= maximum,
+                    f"a whole number from {minimum} to {maximum}")
+
+
+#: the most bootstrap resamples ``report --bootstrap`` takes (bounded work: 100000 take minutes on a large study)
+MAX_BOOTSTRAP = 100_000
 
 
 def _mounting_error_arguments(s: argparse.ArgumentParser) -> None:
     """--position-error and --angle-error: the mounting error of the robustness check and the robust
     objective (drake_bpo.placements.MountingError)."""
-    from drake_bpo.placements import ANGLE_ERROR_DEG, POSITION_ERROR_M
+    from drake_bpo.placements import ANGLE_ERROR_DEG, MAX_ANGLE_ERROR_DEG, MAX_POSITION_ERROR_M, POSITION_ERROR_M
 
-    s.add_argument("--position-error", type=_distance, default=POSITION_ERROR_M, metavar="M",
+    s.add_argument("--position-error", type=_at_most(MAX_POSITION_ERROR_M, "m"), default=POSITION_ERROR_M, metavar="M",
                    help=f"mounting error: each world coordinate of the base origin off by up to ±M m "
-                        f"(default {POSITION_ERROR_M:g})")
-    s.add_argument("--angle-error", type=_at_least_zero("deg"), default=ANGLE_ERROR_DEG, metavar="DEG",
+                        f"(default {POSITION_ERROR_M:g}, at most {MAX_POSITION_ERROR_M:g})")
+    s.add_argument("--angle-error", type=_at_most(MAX_ANGLE_ERROR_DEG, "deg"), default=ANGLE_ERROR_DEG, metavar="DEG",
                    help=f"mounting error: the base turned about its origin by exp(r), each component of r "
-                        f"within ±DEG deg (default {ANGLE_ERROR_DEG:g})")
+                        f"within ±DEG deg (default {ANGLE_ERROR_DEG:g}, at most {MAX_ANGLE_ERROR_DEG:g})")
 
 
 def _placement_arguments(s: argparse.ArgumentParser) -> None:
     """solve's --top, --robust-*, --objective (drake_bpo.placements)."""
     from drake_bpo import placements as pl
 
-    s.add_argument("--top", type=_whole(1), default=pl.TOP_K, metavar="K",
+    s.add_argument("--top", type=_whole(1, pl.MAX_TOP), default=pl.TOP_K, metavar="K",
                    help=f"report the K best pairwise distinct bases of the run, solution_2.json ... for the "
-                        f"alternatives (default {pl.TOP_K}; 1: the best only)")
+                        f"alternatives (default {pl.TOP_K}; 1: the best only; at most {pl.MAX_TOP})")
     s.add_argument("--top-distance", type=_distance, default=pl.TOP_DISTANCE_M, metavar="M",
                    help=f"distinct: positions at least M m apart (default {pl.TOP_DISTANCE_M:g}) ...")
     s.add_argument("--top-angle", type=_at_least_zero("deg"), default=pl.TOP_ANGLE_DEG, metavar="DEG",
                    help=f"... or, in space xyz_rotvec, rotations at least DEG deg apart (default {pl.TOP_ANGLE_DEG:g})")
-    s.add_argument("--robust-samples", type=_whole(0), default=pl.ROBUST_SAMPLES, metavar="N",
+    s.add_argument("--robust-samples", type=_whole(0, pl.MAX_ROBUST_SAMPLES), default=pl.ROBUST_SAMPLES, metavar="N",
                    help=f"mounting errors to check each reported base at, after the budget (default "
-                        f"{pl.ROBUST_SAMPLES}; 0: no robustness check)")
+                        f"{pl.ROBUST_SAMPLES}; 0: no robustness check; at most {pl.MAX_ROBUST_SAMPLES})")
     _mounting_error_arguments(s)
     s.add_argument("--robust-seed", type=_whole(0), default=pl.ROBUST_SEED, metavar="S",
                    help=f"seed of the mounting errors and of the robust objective's probes (default {pl.ROBUST_SEED})")
@@ -302,9 +341,9 @@ def _placement_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("--objective", choices=["plain", "robust"], default="plain",
                    help="plain: the cycle time (default); robust: the cycle time plus --robust-penalty times "
                         "the share of --robust-probes mounting errors at which the solver fails")
-    s.add_argument("--robust-probes", type=_whole(1), default=pl.ROBUST_PROBES, metavar="M",
+    s.add_argument("--robust-probes", type=_whole(1, pl.MAX_ROBUST_PROBES), default=pl.ROBUST_PROBES, metavar="M",
                    help=f"robust objective: mounting errors per successful candidate, counted in the budget "
-                        f"(default {pl.ROBUST_PROBES})")
+                        f"(default {pl.ROBUST_PROBES}; at most {pl.MAX_ROBUST_PROBES})")
     s.add_argument("--robust-penalty", type=_at_least_zero("s"), default=pl.ROBUST_PENALTY_S, metavar="S",
                    help=f"robust objective: seconds added when every probe fails (default {pl.ROBUST_PENALTY_S:g})")
 
@@ -357,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--urdf", type=Path, default=None,
                    help="write the robot as one self-contained URDF, and its joint limits (velocity, acceleration, "
                         "effort) to FILE's name with .limits.yaml (robot.urdf: robot.limits.yaml)")
+    s.add_argument("--overwrite", action="store_true", help="let --urdf replace existing files")
     s.add_argument("--urdf-capsules", choices=("split", "drake"), default="split",
                    help="split (default): each capsule as a cylinder and two spheres (plain URDF); drake: keep "
                         "<drake:capsule>, which only Drake reads")
@@ -399,7 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=None,
                    help="output folder (default out/solve/<task>-<optimizer>-<space>-s<seed>, with a -2, -3, ... "
                         "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
-    s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run")
+    s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run (all "
+                   "its files are removed first: solution_2.json ..., report.html too)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--no-precheck", action="store_true",
                    help="search even when the reachability precheck finds a goal that no base can reach (see "
@@ -415,7 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
                                           "feasibility and cycle time, and the unchanged trajectory")
     s.add_argument("task", type=Path)
     s.add_argument("solution", type=Path)
-    s.add_argument("--samples", type=_whole(1), default=32, metavar="N", help="mounting errors (default 32)")
+    from drake_bpo.placements import MAX_ROBUST_SAMPLES, ROBUST_SAMPLES
+
+    s.add_argument("--samples", type=_whole(1, MAX_ROBUST_SAMPLES), default=ROBUST_SAMPLES, metavar="N",
+                   help=f"mounting errors (default {ROBUST_SAMPLES}; at most {MAX_ROBUST_SAMPLES})")
     _mounting_error_arguments(s)
     s.add_argument("--seed", type=_whole(0), default=0, metavar="S", help="seed of the mounting errors (default 0)")
     s.add_argument("--margin", type=_distance, default=0.0, metavar="M",
@@ -456,10 +500,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="report folder (Markdown, CSV, PNG)")
     s.add_argument("--paper", type=Path, default=None, help="the study's paper_results folder to compare with "
                    "(default ../shared/bpo24/paper_results when present)")
-    s.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    s.add_argument("--bootstrap", type=_whole(1, MAX_BOOTSTRAP), default=2000, metavar="N",
+                   help=f"bootstrap resamples (default 2000, at most {MAX_BOOTSTRAP})")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--pair-by", choices=["task", "task-seed"], default="task",
                    help="Wilcoxon pairs: per task, the mean over seeds (default; the study's), or per task and seed")
+    s.add_argument("--overwrite", action="store_true",
+                   help="let --out replace files of the report's names that an earlier report did not write")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")
@@ -483,7 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("solution", type=Path, nargs="?", default=None)
     s.add_argument("--base", nargs="+", type=float, default=None, metavar="V",
                    help="show the robot at this base pose (x y z [rx ry rz]) instead of a solution's")
-    s.add_argument("--html", type=Path, default=None, help="write one self-contained HTML page and exit")
+    s.add_argument("--html", type=Path, default=None, help="write one self-contained HTML page and exit (an "
+                   "existing file only with --overwrite)")
+    s.add_argument("--overwrite", action="store_true", help="let --html replace an existing file")
     s.add_argument("--port", type=int, default=None, help="Meshcat port (default: Drake's choice)")
     s.add_argument("--no-wait", action="store_true", help="do not keep serving after showing")
     _robot_arguments(s)
@@ -508,6 +557,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"drake-bpo {args.command}: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        for sig in (signal.SIGINT, signal.SIGTERM):  # a further Ctrl-C cannot cut the exit short
+            signal.signal(sig, signal.SIG_IGN)
         print(f"drake-bpo {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader went away (| head): nothing more to say, and say it nowhere

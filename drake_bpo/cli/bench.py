@@ -8,6 +8,8 @@ from pathlib import Path
 
 from drake_bpo.cli.common import robot_arguments, robot_of, usage_error, usage_problem
 from drake_bpo.config import load_solver_settings, params_for
+from drake_bpo.errors import InputError
+from drake_bpo.files import folder_problem
 from drake_bpo.study.executors import run_grid
 from drake_bpo.study.grid import (RunSpec, default_failure_cost, expand_tasks, load_plugins, parse_seeds,
                                   task_set_of_file)
@@ -42,11 +44,17 @@ def bench_cli(args) -> int:
     problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, wall_limit=args.wall_limit)
     if not problem and args.workers is not None and args.workers < 1:
         problem = f"--workers must be at least 1, but got {args.workers}"
+    if not problem:
+        problem = folder_problem(args.out)
+    if not problem:
+        try:
+            seeds = parse_seeds(args.seeds)
+        except InputError as e:
+            problem = str(e)
     if problem:
         return usage_error(prog, problem)
     robot_of(args)  # a bad robot file fails here, once, not in every run; its assumptions said once
     tasks = expand_tasks(args.tasks)
-    seeds = parse_seeds(args.seeds)
     optimizers = list(dict.fromkeys(args.optimizers))
     spaces = list(dict.fromkeys(args.spaces))
     params = {o: params_for(args.params, o, names) for o in optimizers}  # checked: InputError names the field

@@ -37,6 +37,17 @@ def robot_of(args):
     return robot
 
 
+def base_problem(values: list[float]) -> str:
+    """'' when ``--base`` holds 3 finite numbers (x y z [m]) or 6 (and rx ry rz, axis-angle [rad]), else
+    what is wrong with it."""
+    if len(values) not in (3, 6):
+        return (f"--base takes 3 numbers (x y z in m) or 6 (x y z rx ry rz, axis-angle in rad), but got "
+                f"{len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        return f"--base values must be finite numbers, but got {' '.join(f'{v:g}' for v in values)}"
+    return ""
+
+
 def usage_problem(*, budget: float | None = None, failure_cost: float | None = None, seed: int | None = None,
                   wall_limit: float | None = None) -> str:
     """'' when the command-line numbers are usable, else what is wrong with the first bad one: a budget

@@ -3,17 +3,20 @@ integrator acts on (``drake_bpo.placements``), printed and written to the output
 
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 from typing import Any
 
 from drake_bpo.cli.common import robot_arguments, robot_of, say, usage_error, usage_problem
 from drake_bpo.config import load_params, load_solver_settings
+from drake_bpo.errors import DrakeBpoError
+from drake_bpo.files import FolderLock, folder_problem, signals_deferred
 from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
 # the modules that load Drake or numpy are imported inside the functions: the CLI imports light
 
-#: the files ``solve`` writes into its output folder
+#: the files ``solve`` writes into its output folder (and solution_2.json … for the alternatives)
 SOLVE_FILES = ("solution.json", "trace.csv", "run.json")
 
 
@@ -22,31 +25,69 @@ def default_solve_folder(task: Path, optimizer: str, space: str, seed: int) -> P
     return Path("out") / "solve" / f"{Path(task).stem}-{optimizer}-{space}-s{seed}"
 
 
-def output_folder(given: Path | None, default: Path, *, overwrite: bool = False) -> Path | str:
-    """The folder ``solve`` writes into, created; or the reason it cannot be used (a str).
+def output_folder(given: Path | None, default: Path, *, overwrite: bool = False) -> tuple[Path, FolderLock] | str:
+    """The folder ``solve`` writes into, created and locked (:class:`~drake_bpo.files.FolderLock`: one
+    solve at a time); or the reason it cannot be used (a str).
 
     An explicit folder (``given``) that holds the results of an earlier run is refused unless
-    ``overwrite``; the default folder gets a free ``-2``, ``-3``, … suffix instead, so no run destroys
-    the results of another."""
+    ``overwrite``, and one that another solve holds raises DrakeBpoError naming its pid; the default
+    folder gets a free ``-2``, ``-3``, … suffix instead, so no run destroys the results of another. The
+    earlier run is looked for once the lock is held (a folder in use is refused as such; an earlier run
+    may have finished meanwhile)."""
     def taken(p: Path) -> bool:
-        return p.is_dir() and any((p / f).exists() for f in SOLVE_FILES)
+        return bool(earlier_files(p))
 
-    if given is None:
-        out, k = default, 2
-        while taken(out) and not overwrite:
-            out, k = default.with_name(f"{default.name}-{k}"), k + 1
-    else:
-        out = Path(given)
-        if out.exists() and not out.is_dir():
-            return f"--out {out}: is a file, not a folder"
-        if taken(out) and not overwrite:
-            held = ", ".join(f for f in SOLVE_FILES if (out / f).exists())
-            return f"--out {out}: holds the results of an earlier run ({held}); choose another folder or add --overwrite"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        return f"--out {out}: cannot create the folder: {e.strerror or e}"
-    return out
+    def refusal(p: Path) -> str:
+        return (f"--out {p}: holds the results of an earlier run ({', '.join(earlier_files(p))}); choose another "
+                f"folder or add --overwrite")
+
+    candidates = [Path(given)] if given is not None else \
+        (default.with_name(f"{default.name}-{k}") if k > 1 else default for k in itertools.count(1))
+    for out in candidates:
+        problem = folder_problem(out)
+        if problem and given is not None:
+            return problem
+        if problem or (given is None and taken(out) and not overwrite):  # the default moves on untouched
+            continue
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            return f"--out {out}: cannot create the folder: {e.strerror or e}"
+        lock = FolderLock(out, "output folder", "wait for that solve to end (or stop it), or choose another --out")
+        try:
+            lock.__enter__()
+        except DrakeBpoError:
+            if given is not None:
+                raise
+            continue
+        if taken(out) and not overwrite:  # an earlier run finished between the look and the lock
+            lock.__exit__()
+            if given is not None:
+                return refusal(out)
+            continue
+        return out, lock
+    raise AssertionError("unreachable: the default candidates never end")
+
+
+def earlier_files(out: Path) -> list[str]:
+    """The names of the files in ``out`` that a ``solve`` writes (and so would replace): run.json,
+    trace.csv, solution.json, the alternatives solution_2.json …, report.html."""
+    from drake_bpo.report_page import REPORT_FILE
+
+    if not out.is_dir():
+        return []
+    alternatives = sorted((p.name for p in out.glob("solution_*.json") if p.stem.removeprefix("solution_").isdigit()),
+                          key=lambda n: int(Path(n).stem.removeprefix("solution_")))
+    return [n for n in (*SOLVE_FILES, REPORT_FILE) if (out / n).is_file()] + alternatives
+
+
+def clear_earlier_run(out: Path) -> list[str]:
+    """Remove what an earlier ``solve`` wrote into ``out`` (:func:`earlier_files`; ``--overwrite``), so
+    that the folder never mixes two runs. Returns the names removed."""
+    removed = earlier_files(out)
+    for name in removed:
+        (out / name).unlink()
+    return removed
 
 
 def solve_cli(args) -> int:
@@ -69,32 +110,76 @@ def solve_cli(args) -> int:
     task.require_supported()
     params = load_params(args.params, args.optimizer)
     solver_settings = load_solver_settings(args.params)
-    out = output_folder(args.out, default_solve_folder(args.task, args.optimizer, args.space, args.seed),
-                        overwrite=args.overwrite)
-    if isinstance(out, str):
-        return usage_error(prog, out)
+    claimed = output_folder(args.out, default_solve_folder(args.task, args.optimizer, args.space, args.seed),
+                            overwrite=args.overwrite)
+    if isinstance(claimed, str):
+        return usage_error(prog, claimed)
+    out, lock = claimed  # held from here on
+    try:
+        if args.overwrite:
+            clear_earlier_run(out)
+        return _solve_locked(args, task, params, solver_settings, out, prog)
+    finally:
+        lock.__exit__()
+
+
+def _solve_locked(args, task, params: dict[str, Any], solver_settings: dict[str, Any], out: Path, prog: str) -> int:
+    """``solve`` into its claimed folder ``out``. A signal (Ctrl-C, SIGTERM) at any stage leaves run.json:
+    in the search, the run keeps its best so far; before or after it (the setup, the validation, the
+    alternatives and their robustness, the report page), run.json records what was done and
+    ``interrupted`` names the stage cut short (:func:`record_interrupted`)."""
     progress = (not args.no_progress) and sys.stderr.isatty()
     objective = robust_settings(args)
     print(f"task {task.id} ({args.task}); optimizer {args.optimizer}, space {args.space}, "
           f"budget {args.budget:g} s CPU, seed {args.seed}, objective {args.objective}")
     notes = f"drake_bpo {args.optimizer} on {args.space}, seed {args.seed}, budget {args.budget:g} s CPU"
-    run = run_task(task, out, args.optimizer, args.space, args.budget, args.seed, notes=notes,
-                   failure_cost=args.failure_cost, params=params, progress=progress, goal_order=args.goal_order,
-                   quiet=args.no_progress, objective=objective, precheck=not args.no_precheck, robot=robot_of(args),
-                   solver_settings=solver_settings)
-    result, solver = run.result, run.solver
     robot_args = robot_arguments(args)
-    summary: dict[str, Any] = {"task": task.id, "task_file": str(args.task), "optimizer": args.optimizer,
+    # task_file absolute: view DIR and the report page find the task from any working folder
+    summary: dict[str, Any] = {"task": task.id, "task_file": str(Path(args.task).resolve()), "optimizer": args.optimizer,
                                "goal_order": args.goal_order,
                                "space": args.space, "seed": args.seed, "budget_s": args.budget,
                                "params": params, **({"solver": solver_settings} if solver_settings else {}),
-                               "evaluations": len(result.trace), "stopped": result.stopped,
-                               "cpu_s": result.cpu_time, "success": result.success,
                                "objective": args.objective,
                                "robust_objective": objective.to_json() if objective else None,
                                **({"robot": robot_args} if robot_args else {})}
+    stage = "search"
+    try:
+        run = run_task(task, out, args.optimizer, args.space, args.budget, args.seed, notes=notes,
+                       failure_cost=args.failure_cost, params=params, progress=progress, goal_order=args.goal_order,
+                       quiet=args.no_progress, objective=objective, precheck=not args.no_precheck,
+                       robot=robot_of(args), solver_settings=solver_settings)
+        stage = "placements"
+        return _solve_report(args, task, run, summary, out, notes, prog)
+    except KeyboardInterrupt:
+        record_interrupted(out, summary, stage)
+        print(f"{prog}: interrupted during the {stage}: what was done is recorded in {out / 'run.json'}",
+              file=sys.stderr)
+        raise
+
+
+def record_interrupted(out: Path, summary: dict[str, Any], stage: str) -> None:
+    """run.json of a solve that a signal cut short in ``stage`` ("search": before the search returned, its
+    setup or the validation of its best; "placements": the alternatives, their robustness or the report
+    page): ``summary`` with ``interrupted`` the stage; where the search had not returned, ``stopped``
+    "interrupted" and the evaluations and success that trace.csv holds."""
+    from drake_bpo.task_run import read_trace
+
+    summary = {**summary, "interrupted": stage}
+    if "evaluations" not in summary:
+        rows = read_trace(out / TRACE_FILE, strict=False)
+        summary.update({"evaluations": len(rows), "stopped": "interrupted", "success": False,
+                        "successes_in_trace": sum(r["success"] for r in rows)})
+    write_run_json(out, summary)
+
+
+def _solve_report(args, task, run, summary: dict[str, Any], out: Path, notes: str, prog: str) -> int:
+    """After the search: run.json, the placements (alternatives, robustness), the report page; printed."""
+    result, solver = run.result, run.solver
+    summary.update({"evaluations": len(result.trace), "stopped": result.stopped, "cpu_s": result.cpu_time,
+                    "success": result.success})
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
+    no_page = f"{prog}: no report page: the run found no feasible base pose to show" if args.report else ""
     if result.stopped == "unreachable":
         summary["unreachable"] = run.unreachable
         write_run_json(out, summary)
@@ -102,11 +187,15 @@ def solve_cli(args) -> int:
             print(f"{prog}: {args.task}: {line}", file=sys.stderr)
         print(f"{prog}: nothing to search: no base pose can reach every goal (the reachability precheck, "
               f"{solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
+        if no_page:
+            print(no_page, file=sys.stderr)
         return 1
     if not result.success:
         write_run_json(out, summary)
         print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
               f"trace in {out / TRACE_FILE}", file=sys.stderr)
+        if no_page:
+            print(no_page, file=sys.stderr)
         return 1
     best, report, figures = result.best, run.report, run.summary(args.failure_cost)
     summary.update({"best_cost_s": figures["best_cost"], "best_score_s": figures["best_score"],
@@ -119,12 +208,13 @@ def solve_cli(args) -> int:
           f"{len(result.trace)} after {figures['best_cpu_s']:.1f} s CPU; base at ({xyz}) m")
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
           f"validator: {'valid' if report.valid else 'INVALID'}")
+    write_run_json(out, summary)  # the record of the search, before the placements stage
     placements = solve_placements(args, task, solver, result, best, run.solution, report, out, notes)
     summary.update(placements)
     write_run_json(out, summary)
     extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
     print(f"wrote {out / SOLUTION_FILE}{extra}, {out / TRACE_FILE}, {out / 'run.json'}")
-    if getattr(args, "report", False):  # solve --report: the report page, from the files just written
+    if args.report:  # solve --report: the report page, from the files just written
         from drake_bpo.report_page import write_report
 
         print(f"wrote {write_report(out, task=task)}")
@@ -132,10 +222,12 @@ def solve_cli(args) -> int:
 
 
 def write_run_json(out: Path, summary: dict[str, Any]) -> None:
-    """``run.json``: the run's settings and figures (atomically: a killed solve never leaves half a file)."""
+    """``run.json``: the run's settings and figures (atomically: a killed solve never leaves half a file;
+    with SIGINT and SIGTERM held back meanwhile: a second Ctrl-C cannot cut the record short)."""
     from drake_bpo.jsonio import write_json_atomic
 
-    write_json_atomic(out / "run.json", summary)
+    with signals_deferred():
+        write_json_atomic(out / "run.json", summary)
 
 
 def robust_settings(args):

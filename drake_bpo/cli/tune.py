@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from drake_bpo.cli.common import usage_error, usage_problem
+from drake_bpo.files import folder_problem
 from drake_bpo.study.grid import expand_tasks
 from drake_bpo.study.tune import best_params, tune
 
@@ -19,7 +20,7 @@ def tune_cli(args) -> int:
     prog = "drake-bpo tune"
     if args.trials < 1:
         return usage_error(prog, f"--trials must be at least 1, got {args.trials}")
-    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed) or folder_problem(args.out)
     if problem:
         return usage_error(prog, problem)
     tasks = expand_tasks(args.tasks)  # raises InputError naming an item that matches nothing

@@ -3,11 +3,12 @@ the report page of a ``solve`` folder (``drake_bpo.report_page``)."""
 
 from __future__ import annotations
 
-import sys
 import time
+from pathlib import Path
 from typing import Any
 
-from drake_bpo.cli.common import robot_of
+from drake_bpo.cli.common import base_problem, robot_of, usage_error
+from drake_bpo.files import replace_problem
 
 # the viewer and the task and solution modules (Drake, numpy) are imported inside the functions: importing
 # the CLI stays light
@@ -19,6 +20,10 @@ def view_cli(args: Any) -> int:
     from drake_bpo.task import load_task
     from drake_bpo.viz import Viewer, as_pose, check_solution, new_meshcat, write_html
 
+    problem = (base_problem(args.base) if args.base is not None else "") or \
+        (replace_problem(args.html, "--html", args.overwrite) if args.html is not None else "")
+    if problem:
+        return usage_error("drake-bpo view", problem)
     task = load_task(args.task)
     robot = robot_of(args)
     solution = load_solution(args.solution) if args.solution is not None else None
@@ -50,15 +55,20 @@ def view_cli(args: Any) -> int:
 
 
 def page_cli(args: Any) -> int:
-    """``drake-bpo view FOLDER [--html PATH]``: write the report page of a solve output folder."""
-    from drake_bpo.report_page import write_report
+    """``drake-bpo view FOLDER [--html PATH [--overwrite]]``: write the report page of a solve output folder
+    (an existing PATH other than FOLDER/report.html only with --overwrite)."""
+    from drake_bpo.report_page import REPORT_FILE, write_report
 
     extra = [name for name, given in (("SOLUTION", args.solution is not None), ("--base", args.base is not None))
              if given]
     if extra:
-        print(f"drake-bpo view: error: {args.task} is a folder (a solve output): its report page takes no "
-              f"{' or '.join(extra)}", file=sys.stderr)
-        return 2
+        return usage_error("drake-bpo view", f"{args.task} is a folder (a solve output): its report page takes no "
+                                             f"{' or '.join(extra)}")
+    own = Path(args.task) / REPORT_FILE  # the folder's own page (the default) is the folder's: replaced freely
+    if args.html is not None and Path(args.html).resolve() != own.resolve():
+        problem = replace_problem(args.html, "--html", args.overwrite)
+        if problem:
+            return usage_error("drake-bpo view", problem)
     path = write_report(args.task, args.html, port=args.port if args.port is not None else 0)
     print(f"wrote {path}")
     return 0

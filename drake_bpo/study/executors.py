@@ -12,7 +12,7 @@ runs are simply redone.
 from __future__ import annotations
 
 import ctypes
-import fcntl
+import ipaddress
 import json
 import multiprocessing as mp
 import os
@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from drake_bpo.errors import DrakeBpoError
+from drake_bpo.files import FolderLock
 from drake_bpo.study.grid import PLUGINS_ENV, RunSpec
 from drake_bpo.study.records import (STATUSES, failed_record, from_json, json_safe, load_records, now_iso,
                                      read_result, run_dir, run_one, runs_frame, write_index, write_record)
@@ -185,40 +186,12 @@ def run_grid(specs: Iterable[RunSpec], out_dir: str | Path, *, workers: int | No
         return _run_grid_locked(unique, out_dir, workers, ray_address, wall_limit, progress, redo)
 
 
-class ResultsLock:
-    """One owner per results folder at a time: ``OUT/.lock``, held with ``flock`` while a grid runs and
-    holding the owner's pid, host and start time for the message a second process gets. The kernel
-    releases the lock when its owner dies however it dies (SIGKILL too), so a stale lock file is simply
-    taken over. (On a network filesystem this relies on its ``flock`` support.)"""
+class ResultsLock(FolderLock):
+    """One owner per results folder at a time (:class:`drake_bpo.files.FolderLock`: ``OUT/.lock``, held
+    with ``flock`` while a grid runs; released by the kernel when its owner dies however it dies)."""
 
     def __init__(self, out_dir: Path):
-        self.path = Path(out_dir) / ".lock"
-        self._fd: int | None = None
-
-    def __enter__(self) -> "ResultsLock":
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            try:
-                owner = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
-            except (ValueError, OSError):
-                owner = {}
-            os.close(fd)
-            who = (f"pid {owner.get('pid')} on {owner.get('host')} since {owner.get('started')}" if owner
-                   else "another process")
-            raise DrakeBpoError(f"{self.path.parent}: the results folder is in use by {who}; wait for that "
-                                f"study to end (or stop it), or choose another --out") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "started": now_iso()}).encode(), 0)
-        self._fd = fd
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._fd is not None:
-            os.ftruncate(self._fd, 0)
-            os.close(self._fd)  # releases the flock
-            self._fd = None
+        super().__init__(out_dir, "results folder", "wait for that study to end (or stop it), or choose another --out")
 
 
 def _run_grid_locked(unique: dict[str, RunSpec], out_dir: Path, workers, ray_address, wall_limit, progress,
@@ -261,8 +234,24 @@ class _Running:
     killed_at: float | None = None
 
 
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker, which the spawned runs share, without its "leaked
+    semaphore" warning: a run stopped mid-way (SIGTERM or Ctrl-C to the bench) leaves the semaphores its
+    libraries made (joblib's) to the tracker, which removes them; that is the cleanup working, not a
+    fault to report. (The tracker takes its warning filters from ``sys.warnoptions`` when it starts.)"""
+    from multiprocessing import resource_tracker
+
+    quiet = "ignore:resource_tracker:UserWarning"
+    sys.warnoptions.append(quiet)
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        sys.warnoptions.remove(quiet)
+
+
 def _run_local(todo: deque, out_dir: Path, workers: int, limit, finish) -> None:
     ctx = mp.get_context("spawn")
+    _quiet_resource_tracker()
     running: dict[str, _Running] = {}
     try:
         while todo or running:
@@ -319,6 +308,9 @@ def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limi
     """:func:`run_grid` on the Ray cluster at ``address``: one remote task per spec of ``todo``, at most
     ``workers`` (default: the cluster's CPUs) in flight, each cancelled ``limit(spec)`` seconds after
     its submission; ``finish`` gets every record."""
+    problem = ray_head_problem(address)
+    if problem:
+        raise DrakeBpoError(problem)
     try:
         import ray
         from ray import exceptions as rex
@@ -363,6 +355,35 @@ def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limi
 RAY_TOKEN_HELP = ("put the cluster's token (`ray get-auth-token` on its head node) in ~/.ray/auth_token, or in a "
                   "file that RAY_AUTH_TOKEN_PATH names, or in RAY_AUTH_TOKEN itself; for a cluster started with "
                   "RAY_AUTH_MODE=disabled, set RAY_AUTH_MODE=disabled here too")
+
+
+#: how long [s] :func:`ray_head_problem` waits for a loopback head to accept a connection
+RAY_PROBE_S = 1.0
+
+
+def ray_head_problem(address: str) -> str:
+    """'' unless ``address`` (``host:port``, or ``ray://host:port``) is on this machine's loopback
+    (``localhost``, ``127.x.x.x``, ``::1``) and nothing listens on that TCP port: then "no Ray head at
+    ADDRESS", found at once by a TCP connect to the loopback address (within :data:`RAY_PROBE_S`), rather
+    than after Ray's own connection retries. No other network address is ever probed: a remote head is
+    left to Ray."""
+    host, sep, port_text = address.split("://", 1)[-1].rpartition(":")
+    ip = "127.0.0.1" if host.strip("[]").lower() == "localhost" else host.strip("[]")
+    try:
+        if not sep or not ipaddress.ip_address(ip).is_loopback:
+            return ""  # "auto", or another host: left to Ray
+    except ValueError:
+        return ""  # a host name: not probed
+    port = int(port_text) if port_text.isdigit() else -1
+    if not 0 < port < 65536:
+        return f"no Ray head at {address}: {port_text!r} is not a TCP port (1 to 65535)"
+    try:
+        with socket.create_connection((ip, port), timeout=RAY_PROBE_S):
+            return ""
+    except ConnectionRefusedError:
+        return f"no Ray head at {address}: nothing listens on port {port} (start one with `ray start --head --port {port}`)"
+    except OSError:
+        return ""  # a slow or filtered port: Ray says what it finds
 
 
 def _connect_ray(ray, rex, address: str) -> None:

@@ -253,13 +253,18 @@ def expand_tasks(paths_or_globs: Iterable[str | Path]) -> list[Path]:
     return sorted(out.values(), key=_natural_key)
 
 
+#: at most this many seeds in one ``--seeds`` (the grid runs each on every task, optimizer and space)
+MAX_SEEDS = 1000
+
+
 def parse_seeds(text: str) -> list[int]:
-    """Seeds from ``"1-5"``, ``"1,3,7"`` or a mix (``"1-3,7"``); unique, in the given order.
+    """Seeds from ``"1-5"``, ``"1,3,7"`` or a mix (``"1-3,7"``); unique, in the given order; at most
+    :data:`MAX_SEEDS` of them (checked before any list is built, so a huge range is refused at once).
 
     Raises:
         InputError: anything else.
     """
-    seeds: list[int] = []
+    seeds: dict[int, None] = {}
     for part in str(text).split(","):
         part = part.strip()
         if part.startswith("-") and re.fullmatch(r"-\d+", part):
@@ -270,8 +275,12 @@ def parse_seeds(text: str) -> list[int]:
         a, b = int(m.group(1)), int(m.group(2)) if m.group(2) is not None else int(m.group(1))
         if b < a:
             raise InputError("--seeds", "", f"empty seed range {part!r} in {text!r}")
-        seeds += [s for s in range(a, b + 1) if s not in seeds]
-    return seeds
+        if b - a >= MAX_SEEDS:
+            raise InputError("--seeds", "", f"at most {MAX_SEEDS} seeds, but {part!r} gives {b - a + 1}")
+        seeds.update(dict.fromkeys(range(a, b + 1)))
+        if len(seeds) > MAX_SEEDS:
+            raise InputError("--seeds", "", f"at most {MAX_SEEDS} seeds, but {text!r} gives more")
+    return list(seeds)
 
 
 def load_plugins(modules: str | None = None) -> list[str]:

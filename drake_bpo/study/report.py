@@ -483,6 +483,30 @@ def plot_fig3(curves: pd.DataFrame, set_: str, space: str, path: Path,
 
 
 # ---- the report ------------------------------------------------------------------------------------------
+#: the files :func:`write_report` writes into its folder (and ``fig3_*.png``); report.md's first line starts with
+#: :data:`REPORT_TITLE`
+REPORT_FILES = ("runs.csv", "table1.csv", "table1.md", "wilcoxon.csv", "curves.csv", "paper_comparison.csv",
+                "report.md")
+REPORT_TITLE = "# Benchmark report: "
+
+
+def foreign_report_files(out_dir: str | Path) -> list[str]:
+    """The files of ``out_dir`` that :func:`write_report` would replace but did not write: [] when the
+    folder holds none of its file names, or holds an earlier report (report.md that starts with
+    :data:`REPORT_TITLE`); else the names it would replace."""
+    out = Path(out_dir)
+    if not out.is_dir():
+        return []
+    names = [n for n in REPORT_FILES if (out / n).exists()] + sorted(p.name for p in out.glob("fig3_*.png"))
+    try:
+        with open(out / "report.md", encoding="utf-8", errors="replace") as fh:
+            if fh.read(len(REPORT_TITLE)) == REPORT_TITLE:
+                return []
+    except OSError:
+        pass
+    return names
+
+
 def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str | Path | None = None,
                  n_boot: int = 2000, seed: int = 0, method: stats.Method = "rows",
                  pair_by: str = "task") -> dict[str, Path]:
@@ -554,7 +578,7 @@ def write_report(results_dir: str | Path, out_dir: str | Path, *, paper_dir: str
 def _report_markdown(results_dir: Path, runs_all: pd.DataFrame, runs: pd.DataFrame, t1_md: str, w: pd.DataFrame,
                      figs: list[Path], pc: pd.DataFrame, paper_dir, n_boot: int, seed: int, method: str,
                      pair_by: str = "task") -> str:
-    L = [f"# Benchmark report: `{results_dir}`", ""]
+    L = [f"{REPORT_TITLE}`{results_dir}`", ""]
     L += ["## Runs", ""]
     st = runs_all["status"].value_counts()
     L.append(f"{len(runs_all)} runs in the folder, {len(runs)} with status `ok` included in the statistics; "
