@@ -64,6 +64,8 @@ def read_yaml(path: Path, error: type[InputError] = InputError) -> Any:
         return yaml.load(Path(path).read_text(), Loader=yaml_loader())  # noqa: S506 - a SafeLoader subclass
     except OSError as e:
         raise error(path, "", f"cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise error(path, "", f"not UTF-8 text ({e.reason} at byte {e.start})") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""

@@ -45,3 +45,22 @@ class RobotError(InputError):
 
 class UnsupportedError(DrakeBpoError):
     """Valid input that drake_bpo does not handle yet (for example a goal of type ``at``)."""
+
+
+def check_ranges(options: object, positive: tuple[str, ...] = (), fractions: tuple[str, ...] = ()) -> None:
+    """Raise ValueError unless every number field of the dataclass ``options`` is finite and >= 0
+    (``None`` stands for "unset" and passes), the fields ``positive`` name are > 0 and those ``fractions``
+    name lie in [0, 1]: the check the solver's option groups run in ``__post_init__``, so that a settings
+    file's negative count or zero step size is refused before it can hang or mislead a run. Nested
+    dataclasses check themselves."""
+    import dataclasses
+    import math
+
+    for f in dataclasses.fields(options):  # type: ignore[arg-type]
+        values = getattr(options, f.name)
+        for v in values if isinstance(values, tuple) else (values,):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue
+            if not math.isfinite(v) or v < 0 or (f.name in positive and v == 0) or (f.name in fractions and v > 1):
+                need = "in [0, 1]" if f.name in fractions else "> 0" if f.name in positive else ">= 0"
+                raise ValueError(f"{f.name} must be a finite number {need}, but got {v!r}")

@@ -47,6 +47,7 @@ from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context
 
 from drake_bpo.analytic_ik import ClosedFormArm, closed_form
+from drake_bpo.errors import check_ranges
 from drake_bpo.robot import one_turn
 from drake_bpo.scene import Base, PlacedScene, Scene
 from drake_bpo.task import Goal
@@ -295,6 +296,10 @@ class IKOptions:
     distinct: float = 0.3
     major_iterations: int = 150
     analytic: bool = True
+
+    def __post_init__(self) -> None:
+        check_ranges(self, positive=("distinct", "major_iterations"),
+                     fractions=("pose_tolerance", "clearance_tolerance"))
 
 
 @dataclass

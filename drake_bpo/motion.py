@@ -82,6 +82,7 @@ from pydrake.planning import KinematicTrajectoryOptimization
 from pydrake.solvers import SnoptSolver
 from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
+from drake_bpo.errors import check_ranges
 from drake_bpo.ik import dls_step_at
 from drake_bpo.robot import sample_configuration
 from drake_bpo.scene import PlacedScene, Scene
@@ -145,6 +146,10 @@ class MotionOptions:
     shifted: bool = True
     smooth: bool = True
     time_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        check_ranges(self, positive=("kto_control_points", "dense_samples", "time_limit"),
+                     fractions=("via_uniform_share",))
 
     @property
     def vias(self) -> "ViaOptions":

@@ -43,6 +43,7 @@ from pydrake.multibody.tree import (BallRpyJoint, PrismaticJoint, RevoluteJoint,
 from pydrake.planning import RobotCollisionType, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import Context
 
+from drake_bpo.errors import check_ranges
 from drake_bpo.mesh_distance import MeshDistance
 from drake_bpo.meshes import convex_pieces
 from drake_bpo.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
@@ -88,6 +89,9 @@ class SceneOptions:
     margin: float = 0.0
     cull_margin: float = 0.5
     exact_meshes: bool = False
+
+    def __post_init__(self) -> None:
+        check_ranges(self, positive=("edge_step_size",))
 
 
 def _tiny_inertia() -> SpatialInertia:

@@ -40,6 +40,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.planning import RobotCollisionType
 
+from drake_bpo.errors import check_ranges
 from drake_bpo.ik import GoalIK, IKOptions
 from drake_bpo.kinematics import Kinematics
 from drake_bpo.motion import MotionOptions, MotionPlanner
@@ -95,10 +96,7 @@ class SolverOptions:
     def __post_init__(self) -> None:
         if self.goal_order not in GOAL_ORDERS:
             raise ValueError(f"goal_order must be one of {', '.join(GOAL_ORDERS)}, but got {self.goal_order!r}")
-        for name in ("margin", "margin_slack"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a distance >= 0 [m], but got {v!r}")
+        check_ranges(self, positive=("timeout",))
 
     @property
     def planning_scene(self) -> SceneOptions:

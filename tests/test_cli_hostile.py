@@ -357,3 +357,40 @@ def test_a_misspelt_key_at_the_top_of_a_limits_file_is_named(tmp_path):
     limits.write_text("joint:\n  - {name: j1, velocity: 2}\n")
     assert_clean_error(cli("inspect", TASK, "--robot", _arm6(tmp_path), "--limits", limits), 1, "arm.limits.yaml",
                        "joint: unknown key")
+
+
+# ---- a third look (session 12): files that are not text, options out of range, a stopped tuning -----------
+@pytest.mark.parametrize("flag", ["--config", "--params"])
+def test_a_settings_file_that_is_not_text_is_one_line_naming_it(tmp_path, flag):
+    binary = tmp_path / "garbage.json"
+    binary.write_bytes(bytes(range(128, 256)) * 3)
+    args = ["solve", "--config", binary] if flag == "--config" else ["solve", TASK, "--params", binary, "--budget", "1"]
+    assert_clean_error(cli(*args, "--no-progress", "--out", tmp_path / "o"), 1, "garbage.json", "not UTF-8 text")
+
+
+@pytest.mark.parametrize("solver, field", [
+    ({"ik": {"starts": -1}}, "starts must be a finite number >= 0"),
+    ({"scene": {"edge_step_size": 0}}, "edge_step_size must be a finite number > 0"),  # a zero step never ends
+    ({"motion": {"retract_distances": [0.1, -0.2]}}, "retract_distances must be a finite number >= 0"),
+    ({"ik": {"pose_tolerance": 2.0}}, "pose_tolerance must be a finite number in [0, 1]"),
+    ({"timeout": 0}, "timeout must be a finite number > 0"),
+])
+def test_a_solver_option_out_of_its_range_is_refused_naming_the_file_and_group(tmp_path, solver, field):
+    params = tmp_path / "p.yaml"
+    params.write_text(json.dumps({"solver": solver}))
+    assert_clean_error(cli("solve", TASK, "--params", params, "--budget", "1", "--no-progress", "--out", tmp_path / "o"),
+                       1, "p.yaml: solver", field)
+
+
+def test_sigterm_to_a_tuning_is_one_line_without_optunas_traceback(tmp_path):
+    out = tmp_path / "t"
+    proc = subprocess.Popen([*CLI, "tune", "--optimizer", "ga", "--tasks", str(TASK), "--trials", "1000",
+                             "--budget", "60", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: (out / "optuna.db").is_file(), 120, "the study created")
+    time.sleep(3)  # inside a trial's run
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert "drake-bpo tune: interrupted" in stderr

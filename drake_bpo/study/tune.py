@@ -21,7 +21,9 @@ Nothing heavy is imported at module import: Optuna, Drake and the optimizers loa
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import logging
 import math
 import os
 import re
@@ -136,6 +138,32 @@ class SolveEvaluator:
             raise KeyboardInterrupt
         cost = result.best_cost if result.best is not None else self.failure_cost
         return TaskScore(float(cost), bool(result.success), float(result.cpu_time), len(result.trace))
+
+
+class _DropAfterInterrupt(logging.Filter):
+    """Drops Optuna's report of the trial a Ctrl-C (or SIGTERM) stopped: its traceback of the
+    KeyboardInterrupt and the "failed with value None" line after it (the command says "interrupted")."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.interrupted = False
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and isinstance(record.exc_info[1], KeyboardInterrupt):
+            self.interrupted = True
+        return not self.interrupted
+
+
+@contextlib.contextmanager
+def _quiet_interrupt():
+    """While a study optimizes: an interrupted trial is not reported with a traceback."""
+    logger = logging.getLogger("optuna.study._optimize")
+    drop = _DropAfterInterrupt()
+    logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        logger.removeFilter(drop)
 
 
 def _as_score(value: "TaskScore | float") -> TaskScore:
@@ -354,6 +382,7 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
         if trial_.state == optuna.trial.TrialState.COMPLETE:
             export_best(study_, optimizer, yaml_path, provenance)
 
-    study.optimize(objective, n_trials=int(trials), callbacks=[export], gc_after_trial=False)
+    with _quiet_interrupt():
+        study.optimize(objective, n_trials=int(trials), callbacks=[export], gc_after_trial=False)
     export_best(study, optimizer, yaml_path, provenance)
     return study
