@@ -135,9 +135,8 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
         _check_torque(rep, scene, t, q, dq, ddq)
     jump = step_problem(t, q, lim)
     if jump:  # its motion would take unbounded work to sample, and no motion within the limits makes it
-        rep.fail(f"trajectory: {jump}; its motion is not checked for collisions")
-    else:
-        _check_collisions(rep, scene, t, q, max_reasons_per_check)
+        rep.fail(f"trajectory: {jump}; its motion between the samples is not checked for collisions")
+    _check_collisions(rep, scene, t, q, max_reasons_per_check, between=not jump)
     duration = float(t[-1] - t[0])
     if solution.cost_function == "cyc" and abs(solution.cost - duration) > max(1e-6, 1e-6 * duration):
         rep.fail(f"cost: reported cost {solution.cost:.4f} s differs from the trajectory's duration {duration:.4f} s")
@@ -276,10 +275,11 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
             return
 
 
-def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
-    """The checker (paddings = the scene's margin [m]) at every sample and along every edge; what it
-    rejects is measured pair by pair (:class:`drake_bpo.mesh_distance.MeshDistance`), which names the
-    pair and, near a mesh obstacle, decides on the mesh's real triangles."""
+def _check_collisions(rep, scene, t, q, max_reasons: int, between: bool = True) -> None:
+    """The checker (paddings = the scene's margin [m]) at every sample and, with ``between``, along every
+    edge; what it rejects is measured pair by pair (:class:`drake_bpo.mesh_distance.MeshDistance`), which
+    names the pair and, near a mesh obstacle, decides on the mesh's real triangles. The samples alone
+    take work bounded by their number; the edges are left out of a trajectory that jumps."""
     try:
         free = list(scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q]))
     except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
@@ -295,6 +295,9 @@ def _check_collisions(rep, scene, t, q, max_reasons: int) -> None:
             shown += 1
             rep.fail(f"collision: {_describe(hit, margin)} at t = {t[k]:.3f} s")
     edges = 0
+    if not between:
+        rep.checked["edges"] = edges
+        return
     for k in range(len(q) - 1):
         if not free[k] or not free[k + 1]:
             continue
