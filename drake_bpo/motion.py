@@ -209,12 +209,15 @@ class Method(enum.StrEnum):
 @dataclass
 class Piece:
     """One rest-to-rest piece of motion: a straight line (``path`` None) or a smooth path q(s),
-    s ∈ [0, 1], as a pydrake trajectory (a B-spline) in arm joint space [rad]."""
+    s ∈ [0, 1], as a pydrake trajectory (a B-spline) in arm joint space [rad]. A via path smoothed by
+    KTO keeps the via path it smooths as ``fallback`` (its straight pieces, each checked free): the
+    timing takes those when the smooth path cannot be timed."""
 
     q_start: np.ndarray
     q_end: np.ndarray
     path: object | None = None
     method: Method = Method.STRAIGHT
+    fallback: "tuple[Piece, ...]" = ()
 
 
 @dataclass(kw_only=True)
@@ -891,12 +894,13 @@ class MotionPlanner:
         if len(way) == 2:
             return [Piece(way[0], way[1])]
         vias = len(way) - 2
+        straight = [Piece(way[i], way[i + 1], None, Method.of_vias(vias) if i == 0 else Method.STRAIGHT)
+                    for i in range(len(way) - 1)]
         if self.options.smooth and time.process_time() < stop:
             path = self.optimize(placed, way, max_duration=self._path_time(way))
             if path is not None:
-                return [Piece(way[0], way[-1], path, Method.of_vias(vias, smoothed=True))]
-        return [Piece(way[i], way[i + 1], None, Method.of_vias(vias) if i == 0 else Method.STRAIGHT)
-                for i in range(len(way) - 1)]
+                return [Piece(way[0], way[-1], path, Method.of_vias(vias, smoothed=True), tuple(straight))]
+        return straight
 
     # ---- via repairs -------------------------------------------------------------------------------
     def via_path(self, placed: PlacedScene, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator,

@@ -773,7 +773,7 @@ def time_plan(placed: PlacedScene, plan: Any, goal_ids: Sequence[str], *, torque
         placed: the scene at the base pose (:meth:`drake_bpo.scene.Scene.at`).
         plan: the tour: ``plan.order`` (goal indices in visiting order) and ``plan.segments`` (per
             goal visited, the pieces that reach it: ``q_start``, ``q_end`` [rad], ``path`` None or a
-            trajectory).
+            trajectory, ``fallback`` the pieces timed instead when a smooth path cannot be).
         goal_ids: the id of each goal, in task order (indexed by ``plan.order``).
         torque: respect the joint-torque limits too.
         dwell: rest [s] at each goal; time_step: the sample spacing [s].
@@ -781,17 +781,24 @@ def time_plan(placed: PlacedScene, plan: Any, goal_ids: Sequence[str], *, torque
     Returns:
         the :class:`Cycle`, or None when a piece cannot be timed or the segments do not form a tour.
     """
+    def timed(p) -> list[TimedSegment] | None:
+        if p.path is None:
+            seg = time_segment(placed, p.q_start, p.q_end, torque=torque)
+        else:
+            seg = time_smooth_path(placed, p.path, torque=torque)
+        if seg is not None:
+            return [seg]
+        fallback = [timed(f) for f in getattr(p, "fallback", ())]  # a smoothed via path: the vias
+        return [s for f in fallback for s in f] if fallback and all(f is not None for f in fallback) else None
+
     segments = []
     for pieces in plan.segments:
         parts = []
         for p in pieces:
-            if p.path is None:
-                seg = time_segment(placed, p.q_start, p.q_end, torque=torque)
-            else:
-                seg = time_smooth_path(placed, p.path, torque=torque)
+            seg = timed(p)
             if seg is None:
                 return None
-            parts.append(seg)
+            parts += seg
         segments.append(ChainSegment.of(parts))
     try:
         return sample_cycle(segments, [goal_ids[k] for k in plan.order], dwell=dwell, time_step=time_step,

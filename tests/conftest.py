@@ -3,9 +3,16 @@ files, real Drake scenes, real solvers."""
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
+
+# A test run started as a background job of a non-interactive shell (`pytest ... &` in a script, some CI
+# runners) inherits SIGINT ignored (POSIX), and so would every command the tests start: the tests that
+# send a command Ctrl-C would wait for it in vain. The commands start as from a terminal instead.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 ROOT = Path(__file__).resolve().parents[1]
 BPO24 = ROOT.parent / "shared" / "bpo24"

@@ -346,3 +346,34 @@ def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
         np.testing.assert_allclose(tau[i], expected[arm], atol=1e-9)
     # the velocity terms matter at these speeds: a gravity-only answer would differ
     assert np.max(np.abs(tau - tm.inverse_dynamics(scene.at(X_WB), q, 0 * dq, ddq))) > 1e-2
+
+
+def test_a_smoothed_via_path_that_cannot_be_timed_falls_back_to_its_vias(X_WB):
+    """A KTO-smoothed via path Toppra cannot time (here: it swings J2 out, where gravity needs more
+    torque than J2 has) is timed as the straight via path it smooths, resting at the via."""
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_bpo.generate import example_task_path
+    from drake_bpo.motion import Method, MotionResult, Piece
+    from drake_bpo.scene import Scene
+    from drake_bpo.task import load_task
+
+    weak = Scene(replace(load_task(example_task_path("simple_0")), obstacles=()))
+    weak.limits = replace(weak.limits, tau_max=np.array([180.0, 60.0, 180.0, 40.0, 40.0, 40.0]))
+    placed = weak.at(X_WB)
+    q_a, q_b = np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    via = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    swing = PiecewisePolynomial.CubicShapePreserving([0.0, 0.5, 1.0], np.column_stack([q_a, [0.5, 1.6, 0, 0, 0, 0], q_b]))
+    assert tm.time_smooth_path(placed, swing, torque=True) is None  # J2 cannot hold the arm out there
+    smoothed = Piece(q_a, q_b, swing, Method.VIA_KTO, (Piece(q_a, via, None, Method.VIA), Piece(via, q_b)))
+    back = Piece(q_b, q_a)
+    plan = MotionResult(success=True, order=[0, 1], configurations=[q_a, q_b], segments=[[back], [smoothed]])
+    cycle = tm.time_plan(placed, plan, ["g0", "g1"], torque=True, dwell=0.1, time_step=0.01)
+    assert cycle is not None
+    legs = [tm.time_segment(placed, *ends, torque=True) for ends in ((q_b, q_a), (q_a, via), (via, q_b))]
+    assert cycle.duration == pytest.approx(sum(s.duration for s in legs) + 0.2, abs=0.03)  # + dwells, steps
+    assert np.min(np.abs(cycle.q - via).max(axis=1)) < 1e-4  # it passes through the via (sampled every 10 ms)
+    # without the fallback the tour cannot be timed
+    plain = MotionResult(success=True, order=[0, 1], configurations=[q_a, q_b],
+                         segments=[[back], [replace(smoothed, fallback=())]])
+    assert tm.time_plan(placed, plain, ["g0", "g1"], torque=True, dwell=0.1, time_step=0.01) is None
