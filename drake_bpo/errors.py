@@ -7,6 +7,8 @@ of these; they never reach the user as a traceback.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from pathlib import Path
 
 
@@ -53,9 +55,6 @@ def check_ranges(options: object, positive: tuple[str, ...] = (), fractions: tup
     name lie in [0, 1]: the check the solver's option groups run in ``__post_init__``, so that a settings
     file's negative count or zero step size is refused before it can hang or mislead a run. Nested
     dataclasses check themselves."""
-    import dataclasses
-    import math
-
     for f in dataclasses.fields(options):  # type: ignore[arg-type]
         values = getattr(options, f.name)
         for v in values if isinstance(values, tuple) else (values,):

@@ -788,7 +788,7 @@ def time_plan(placed: PlacedScene, plan: Any, goal_ids: Sequence[str], *, torque
             seg = time_smooth_path(placed, p.path, torque=torque)
         if seg is not None:
             return [seg]
-        fallback = [timed(f) for f in getattr(p, "fallback", ())]  # a smoothed via path: the vias
+        fallback = [timed(f) for f in p.fallback]  # a smoothed via path: its vias
         return [s for f in fallback for s in f] if fallback and all(f is not None for f in fallback) else None
 
     segments = []
