@@ -124,6 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     run_grid(specs, args.out, workers=args.workers)
     runs = load_runs(args.out)
     runs = runs[runs.run_id.isin(label)].copy()
+    # in the order the runs were specified (set, task, modular robot first): load_runs lists them by
+    # run id, a hash that holds the URDF's path, so its order changes from one checkout to the next
+    position = {run_id: k for k, run_id in enumerate(label)}
+    runs = runs.sort_values("run_id", key=lambda ids: ids.map(position), kind="stable")
     runs["set"] = runs.run_id.map(lambda r: label[r][0])
     runs["robot_label"] = runs.run_id.map(lambda r: label[r][1])
     result = table(runs, args.out)
