@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT / "studies"))
 
 from bench_solver import SIMPLE  # noqa: E402  (the same task files)
 
-DEFAULT_CSV = Path("/work/main/out/bench_solver_s6.csv")
+DEFAULT_CSV = ROOT / "out" / "bench_solver_s6.csv"
 
 
 def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:

@@ -17,8 +17,9 @@ import pytest
 
 from drake_bpo import meshes
 from drake_bpo.errors import InputError
+from tests.conftest import BPO24
 
-TASKS = Path("/work/shared/bpo24/tasks")
+TASKS = BPO24 / "tasks"
 LIU = TASKS / "Liu2020/Case2b/variable_base_xyz_any_rot"
 MACHINES = {"DMU_125P": LIU / "Schunk_DMU_125P_0.json", "QUASER_MV205": LIU / "Schunk_QUASER_MV205_v3_0.json"}
 

@@ -14,8 +14,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from drake_bpo.errors import SolutionError, UnsupportedError
 from drake_bpo.solution import Solution, load_solution, solution_to_dict, write_solution
 from drake_bpo.task import load_task
+from tests.conftest import BPO24
 
-BPO24 = Path("/work/shared/bpo24")
 EXAMPLE = BPO24 / "paper_results/sol_edge_case.json"
 EXAMPLE_TASK = BPO24 / "tasks/base_opt/edge_case/mystic_field_hard_0.json"
 

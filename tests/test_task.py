@@ -25,10 +25,8 @@ from drake_bpo.task import (
     task_to_dict,
     write_task,
 )
+from tests.conftest import BPO24
 
-BPO24 = Path(__file__).resolve().parents[1].parent / "shared" / "bpo24"
-if not BPO24.is_dir():  # the project root is /work/main; the data is at /work/shared/bpo24
-    BPO24 = Path("/work/shared/bpo24")
 TASKS = BPO24 / "tasks"
 ALL_TASKS = sorted(TASKS.rglob("*.json"))
 SIMPLE_0 = TASKS / "Whitman2020/with_torque/variable_base_xyz_any_rot/3g_3o/0.json"

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drake_bpo import timing as tm
 from drake_bpo.robot import Limits
+from tests.conftest import SIMPLE
 
-TASK = Path("/work/shared/bpo24/tasks/Whitman2020/with_torque/variable_base_xyz_any_rot/3g_3o/0.json")
+TASK = SIMPLE / "0.json"
 
 
 # ---- fixtures ------------------------------------------------------------------------------------
