@@ -37,7 +37,8 @@ import numpy as np
 from drake_bpo import meshes
 from drake_bpo.mesh_distance import triangle_bvh, winding_numbers
 
-TASKS = Path(__file__).resolve().parents[2] / "shared" / "bpo24" / "tasks"
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ROOT.parent / "shared" / "bpo24" / "tasks"
 LIU = TASKS / "Liu2020/Case2b/variable_base_xyz_any_rot"
 MACHINES = {"DMU_125P": LIU / "Schunk_DMU_125P_0.json", "QUASER_MV205": LIU / "Schunk_QUASER_MV205_v3_0.json"}
 

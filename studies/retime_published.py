@@ -28,7 +28,8 @@ import numpy as np
 from drake_bpo.robot import Robot
 from drake_bpo.timing import (joint_time_lower_bound, sample_cycle, straight_line_time, time_straight)
 
-PUBLISHED = Path(__file__).resolve().parents[2] / "shared" / "bpo24" / "paper_results" / "sol_edge_case.json"
+ROOT = Path(__file__).resolve().parents[1]
+PUBLISHED = ROOT.parent / "shared" / "bpo24" / "paper_results" / "sol_edge_case.json"
 DWELL = 0.1  # s per goal
 START_DWELL = 0.03  # s at the start of the published trajectory
 PUBLISHED_LIMITS = {"v_max": np.full(6, 2.0), "a_max": np.array([1.0, 1.0, 0.9, 1.0, 1.0, 1.0])}
