@@ -440,8 +440,9 @@ def _table_notes(placements: list[Placement], run: dict) -> str:
 # ---- the convergence plot ---------------------------------------------------------------------------------
 def convergence_svg(trace: list[dict], placements: list[Placement], run: dict) -> str:
     """The best cycle time so far over CPU time [s], as an inline ``<svg>`` element: successful
-    evaluations as dots, failed ones as ticks in a strip above, the first success starred and each
-    placement's evaluation labelled with its rank."""
+    evaluations as dots, failed ones as ticks in a strip above, the first success starred, each
+    placement's evaluation labelled with its rank and the polish stage (``phase`` "polish", see
+    ``drake_bpo.optimizers.polish``) shaded from its first evaluation on."""
     import matplotlib
     from matplotlib.backends.backend_svg import FigureCanvasSVG
     from matplotlib.figure import Figure
@@ -454,6 +455,11 @@ def convergence_svg(trace: list[dict], placements: list[Placement], run: dict) -
         FigureCanvasSVG(fig)
         ax = fig.subplots()
         t_end = max(float(run.get("cpu_s") or 0.0), float(cpu.max()) if cpu.size else 0.0)
+        polish = next((i for i, r in enumerate(trace) if r.get("phase") == "polish"), None)
+        if polish is not None:
+            start = float(cpu[polish - 1]) if polish > 0 else 0.0  # the stage starts after the search's last
+            ax.axvspan(start, t_end, color="#48c", alpha=0.12, lw=0,
+                       label=f"polish stage (from {start:.1f} s CPU, evaluation {polish + 1})")
         if ok.any():
             lo, hi = float(cost[ok].min()), float(cost[ok].max())
             span = max(hi - lo, 0.05 * hi, 0.1)
@@ -499,8 +505,14 @@ def convergence_svg(trace: list[dict], placements: list[Placement], run: dict) -
 
 def _convergence_caption(data: SolveFolder) -> str:
     ok = [r for r in data.trace if r["success"]]
+    polished = [r for r in data.trace if r.get("phase") == "polish"]
     text = (f"{len(data.trace)} evaluations, {len(ok)} of them successful. The line is the best cycle time found so "
             "far; circled and numbered: the evaluations that found the placements of the table.")
+    if polished:
+        at_switch = min((r["cost"] for r in data.trace if r["success"] and r.get("phase") != "polish"), default=None)
+        final = min(r["cost"] for r in ok)
+        text += (f" Shaded: the polish stage, {len(polished)} evaluations around the best base so far"
+                 + (f" ({at_switch:.3f} s when it started, {final:.3f} s at the end)." if at_switch is not None else "."))
     return _e(text)
 
 

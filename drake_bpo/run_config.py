@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_bpo.config import FLAG_FIELDS, SOLVER_KEY, _mapping, load_dataclass, load_params, load_solver_settings
-from drake_bpo.errors import InputError
+from drake_bpo.errors import InputError, check_ranges
 
 if typing.TYPE_CHECKING:  # imported where used (numpy, Drake): importing this module stays light
     from drake_bpo.placements import RobustnessSettings, RobustSettings, TopSettings
@@ -154,6 +154,45 @@ class RobotConfig:
         return "the study's modular robot" if self.urdf is None else f"{Path(self.urdf).name} (TCP {self.tcp or 'default'})"
 
 
+#: the tuned share of the budget ``solve`` polishes with (``drake-bpo tune --polish``; README, "Polish")
+SOLVE_SHARE = 0.2
+#: the default initial step of the polish, a fraction of each coordinate's width
+SIGMA = 0.02
+
+
+@dataclass(frozen=True)
+class PolishSettings:
+    """The polish stage of a run (``drake_bpo.optimizers.polish``).
+
+    Attributes:
+        share: the share of the CPU budget (of ``max_evals`` when the run has one) spent polishing, in
+            [0, 1]; 0 (the default of a configuration): no polish, the optimizer as the study ran it.
+            ``solve`` polishes with :data:`SOLVE_SHARE` unless ``--polish`` says otherwise.
+        sigma: the initial step, a fraction of each coordinate's width, in (0, 1].
+    """
+
+    share: float = 0.0
+    sigma: float = SIGMA
+
+    def __post_init__(self) -> None:
+        check_ranges(self, positive=("sigma",), fractions=("share", "sigma"))
+
+    @property
+    def enabled(self) -> bool:
+        return self.share > 0
+
+    def starts(self, used_s: float, budget_s: float, evals: int, max_evals: int | None) -> bool:
+        """Whether the stage is due after ``evals`` evaluations and ``used_s`` [s] of a ``budget_s`` [s]
+        CPU budget (by the evaluations alone when the run has ``max_evals``)."""
+        if not self.enabled:
+            return False
+        if max_evals is not None:
+            return evals >= math.ceil((1.0 - self.share) * max_evals)
+        return used_s >= (1.0 - self.share) * budget_s
+
+
+
+
 def _type_names() -> dict[str, Any]:
     """The classes :class:`RunConfig`'s type hints name that this module imports only when needed."""
     from drake_bpo.placements import RobustnessSettings, RobustSettings, TopSettings
@@ -189,6 +228,9 @@ class RunConfig:
         solver: the solver's options, whole (failure cost [s], goal order, timeout [s], margins [m],
             scene, IK and motion groups).
         robot: :class:`RobotConfig`.
+        polish: the polish stage at the end of the run (``drake_bpo.optimizers.polish.PolishSettings``);
+            its default share 0 runs the optimizer alone, as the study did and as every configuration
+            recorded before the stage existed reads back; ``solve`` polishes by default.
     """
 
     task: str | None = None
@@ -205,6 +247,7 @@ class RunConfig:
     robustness: RobustnessSettings = field(default_factory=_default("RobustnessSettings"))
     solver: SolverOptions = field(default_factory=_default("SolverOptions"))
     robot: RobotConfig = field(default_factory=RobotConfig)
+    polish: PolishSettings = field(default_factory=PolishSettings)
 
     __hash__ = None  # params is a dict
 
@@ -368,8 +411,15 @@ def from_args(args: Any, *, optimizer: str | None = None, params: dict | None = 
                                       robust.angle_error_deg, robust.seed,
                                       get("unchanged_margin", RobustnessSettings.margin_m)),
         solver=solver,
-        robot=RobotConfig.of_urdf(get("robot"), get("tcp"), get("limits"), get("package_path") or ()))
+        robot=RobotConfig.of_urdf(get("robot"), get("tcp"), get("limits"), get("package_path") or ()),
+        polish=polish_settings(get("polish"), get("polish_sigma")))
     return config
+
+
+def polish_settings(share: float | None, sigma: float | None = None) -> PolishSettings:
+    """The polish stage of ``--polish SHARE`` and ``--polish-sigma FRACTION`` (None: the stage's
+    defaults, share 0: no polish); ValueError for a value out of range."""
+    return PolishSettings(share=0.0 if share is None else float(share), sigma=SIGMA if sigma is None else float(sigma))
 
 
 # ---- the one builder -----------------------------------------------------------------------------------

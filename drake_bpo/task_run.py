@@ -53,7 +53,8 @@ class TraceWriter:
 def read_trace(path: Path, *, strict: bool = True) -> list[dict]:
     """The rows of a trace.csv (:class:`TraceWriter`'s), typed: ``eval`` (int), ``cpu_time`` [s],
     ``cost`` [s], ``success`` (bool), ``params`` (list of floats), ``score`` [s] (the cost where an
-    older trace has none), ``stage`` and ``reason`` (str).
+    older trace has none), ``stage``, ``reason`` and ``phase`` (str; ``search`` where an older trace has
+    none).
 
     ``strict``: InputError naming the file, the line and the column of the first row that cannot be
     read (a file that cannot be read at all too). Otherwise the rows up to the first unreadable one,
@@ -90,7 +91,8 @@ def _typed_row(row: dict) -> dict:
             "success": str(row["success"]).strip().lower() in ("true", "1"),
             "params": [float(v) for v in (row.get("params") or "").split()],
             "score": float(score) if score not in (None, "") else cost,
-            "stage": row.get("stage") or "", "reason": row.get("reason") or ""}
+            "stage": row.get("stage") or "", "reason": row.get("reason") or "",
+            "phase": row.get("phase") or "search"}
 
 
 def _bad_column(row: dict) -> str:
@@ -150,7 +152,7 @@ def solve_task(task, config: RunConfig, *, trace_path: Path | None = None, progr
         callbacks.append(bar.tick)
     try:
         result = run(opt, evaluator, budget, on_eval=lambda row: [cb(row) for cb in callbacks],
-                     max_evals=config.max_evals)
+                     max_evals=config.max_evals, polish=config.polish)
     finally:
         if writer:
             writer.close()
@@ -232,7 +234,8 @@ class TaskRun:
 def run_notes(config: RunConfig) -> str:
     """A solution's ``notes``: what ran."""
     return (f"drake_bpo {config.optimizer} on {config.space}, seed {config.seed}, budget {config.budget_s:g} s CPU"
-            + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations"))
+            + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations")
+            + (f", the last {config.polish.share:.0%} polished" if config.polish.enabled else ""))
 
 
 def run_task(task, folder: Path, config: RunConfig, *, notes: str | None = None, **kwargs: Any) -> TaskRun:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -147,11 +148,13 @@ def test_solve_config_reruns_a_run_row_for_row(tmp_path):
     assert json.loads((again / "run.json").read_text())["config"] == run["config"]
     rows = _trace(first)
     assert len(rows) == 12 and _trace(again) == rows
-    # fewer evaluations: the same first rows
+    # fewer evaluations: the same first rows, up to where the polish takes its share of the five
     fewer = cli("solve", "--config", first / "run.json", "--out", tmp_path / "fewer", "--max-evals", "5",
                 "--no-progress")
     assert fewer.returncode in (0, 1), fewer.stderr
-    assert _trace(tmp_path / "fewer") == rows[:5]
+    searched = math.ceil((1 - run["config"]["polish"]["share"]) * 5)
+    assert 0 < searched < 5 and [r["phase"] for r in rows[:searched]] == ["search"] * searched
+    assert _trace(tmp_path / "fewer")[:searched] == rows[:searched] and len(_trace(tmp_path / "fewer")) == 5
     # another setting beside --config is refused, naming it
     clash = cli("solve", "--config", first / "run.json", "--out", tmp_path / "clash", "--seed", "5")
     assert clash.returncode == 2 and "--seed" in clash.stderr and not (tmp_path / "clash" / "run.json").exists()

@@ -391,6 +391,23 @@ def _goal_order_argument(s: argparse.ArgumentParser) -> None:
                         "file: always the task file's order (the study's protocol)")
 
 
+#: argparse type: a share in [0, 1]
+_share = _checked(float, "a share", lambda v: 0 <= v <= 1, "a share from 0 to 1")
+#: argparse type: a fraction in (0, 1]
+_step_fraction = _checked(float, "a fraction", lambda v: 0 < v <= 1, "a fraction above 0, at most 1")
+
+
+def _polish_arguments(s: argparse.ArgumentParser, default: float, default_says: str) -> None:
+    from drake_bpo.run_config import SIGMA
+
+    s.add_argument("--polish", type=_share, default=default, metavar="SHARE",
+                   help=f"spend the last SHARE of the budget descending around the best base so far (CMA-ES "
+                        f"from it with a small step), whatever the optimizer; 0: the optimizer alone "
+                        f"({default_says})")
+    s.add_argument("--polish-sigma", type=_step_fraction, default=SIGMA, metavar="FRACTION",
+                   help=f"the polish's initial step, a fraction of each coordinate's width (default {SIGMA:g})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="drake-bpo", description="Robot base-pose optimization on Drake: "
                                 "where to place a robot's base for the shortest collision-free cycle.")
@@ -476,6 +493,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--report", action="store_true", help="also write the report page DIR/report.html (as drake-bpo "
                    "view DIR does)")
     _goal_order_argument(s)
+    from drake_bpo.run_config import SOLVE_SHARE
+
+    _polish_arguments(s, SOLVE_SHARE, f"default {SOLVE_SHARE:g}, tuned on the BPO24 tuning tasks")
+    s.add_argument("--best-known", type=Path, default=None, metavar="FILE.csv",
+                   help="a best-known table (studies/best_known.py): print the best base's gap to the best cycle "
+                        "time known for the task in this space")
     _placement_arguments(s)
     _robot_arguments(s)
     s.set_defaults(func=cmd_solve)
@@ -521,6 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="results folder (re-run the same command to resume)")
     s.add_argument("--no-progress", action="store_true")
     _goal_order_argument(s)
+    _polish_arguments(s, 0.0, "default: the optimizers as the study ran them")
     s.set_defaults(func=cmd_bench)
     _robot_arguments(s)
 
@@ -539,7 +563,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")
-    s.add_argument("--optimizer", required=True, choices=["ga", "bo", "sgd", "tpe", "cmaes"])
+    s.add_argument("--optimizer", required=True, metavar="NAME",
+                   help="ga, bo, sgd, tpe or cmaes; with --polish any optimizer (random, ...)")
+    s.add_argument("--polish", action="store_true",
+                   help="tune the polish stage the optimizer ends with (its share of the budget and its step; "
+                        "the optimizer's hyperparameters at their defaults) instead of its hyperparameters; "
+                        "writes OUT/best_polish_NAME.yaml")
     s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB")
     s.add_argument("--trials", type=int, default=20)
     s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per task and trial [s]")

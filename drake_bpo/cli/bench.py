@@ -59,9 +59,10 @@ def bench_cli(args) -> int:
     spaces = list(dict.fromkeys(args.spaces))
     params = {o: params_for(args.params, o, names) for o in optimizers}  # checked: InputError names the field
     solver_settings = load_solver_settings(args.params)
+    polish = {"share": args.polish, "sigma": args.polish_sigma} if getattr(args, "polish", 0) else {}
     specs = [RunSpec(t, o, sp, s, args.budget,
                      args.failure_cost if args.failure_cost is not None else default_failure_cost(task_set_of_file(t)),
-                     params[o], getattr(args, "goal_order", "task"), robot_arguments(args), solver_settings)
+                     params[o], getattr(args, "goal_order", "task"), robot_arguments(args), solver_settings, polish)
              for t in tasks for o in optimizers for sp in spaces for s in seeds]
     out: Path = args.out
     where = f"on Ray at {args.ray}" if args.ray else f"{args.workers or os.cpu_count()} local workers"

@@ -104,7 +104,8 @@ def solve_config(args, prog: str):
     if args.config is None:
         return from_args(args).check(args.params)
     given = getattr(args, "given", set())
-    clash = sorted(given - {"config", "task", "out", "overwrite", "no_progress", "report", *CONFIG_OVERRIDES})
+    clash = sorted(given - {"config", "task", "out", "overwrite", "no_progress", "report", "best_known",
+                            *CONFIG_OVERRIDES})
     if clash:
         flags = ", ".join("--" + name.replace("_", "-") for name in clash)
         return f"{flags}: set by the run configuration of --config {args.config} (only --max-evals and --budget " \
@@ -135,6 +136,10 @@ def solve_cli(args) -> int:
     task = config.load_task(None, args.config)
     task_file = config.task or str(task_path_of(config))
     task.require_supported()
+    if getattr(args, "best_known", None) is not None:  # a bad table fails now, not after the budget
+        from drake_bpo.best_known import read_table
+
+        args.best_known_table = read_table(args.best_known)
     claimed = output_folder(args.out, default_solve_folder(Path(task_file), config.optimizer, config.space,
                                                            config.seed), overwrite=args.overwrite)
     if isinstance(claimed, str):
@@ -233,6 +238,10 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
           f"{len(result.trace)} after {figures['best_cpu_s']:.1f} s CPU; base at ({xyz}) m")
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
           f"validator: {'valid' if report.valid else 'INVALID'}")
+    if getattr(args, "best_known_table", None) is not None:
+        from drake_bpo.best_known import gap_line
+
+        print(gap_line(args.best_known_table, task.id, config, float(best.cost)))
     write_run_json(out, summary)  # the record of the search, before the placements stage
     placements = solve_placements(config, task, solver, result, best, run.solution, report, out)
     summary.update(placements)

@@ -24,11 +24,19 @@ def tune_cli(args) -> int:
     if problem:
         return usage_error(prog, problem)
     tasks = expand_tasks(args.tasks)  # raises InputError naming an item that matches nothing
-    print(f"tuning {args.optimizer} on {len(tasks)} tasks ({args.space}, {args.budget:g} s CPU per task, "
+    polish = bool(getattr(args, "polish", False))
+    from drake_bpo.optimizers.base import optimizer_names
+    from drake_bpo.study.tune import TUNABLE
+
+    allowed = optimizer_names() if polish else list(TUNABLE)
+    if args.optimizer not in allowed:
+        return usage_error(prog, f"--optimizer {args.optimizer!r}: choose one of {allowed}"
+                                 + ("" if polish else " (or --polish: any optimizer's polish stage)"))
+    print(f"tuning {'the polish stage of ' if polish else ''}{args.optimizer} on {len(tasks)} tasks ({args.space}, {args.budget:g} s CPU per task, "
           f"failure cost {args.failure_cost:g} s): {args.trials} trials")
     study = tune(args.optimizer, tasks, trials=args.trials, budget_s=args.budget, space=args.space,
                  failure_cost=args.failure_cost, storage=args.storage, study_name=args.study_name,
-                 seed=args.seed, out_dir=args.out)
+                 seed=args.seed, out_dir=args.out, polish=polish)
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     print(f"study {study.study_name!r}: {len(study.trials)} trials, {len(complete)} complete")
     if not complete:
@@ -39,5 +47,5 @@ def tune_cli(args) -> int:
           f"success rate {best.user_attrs.get('success_rate', float('nan')):.3f})")
     for k, v in best_params(study, args.optimizer).items():
         print(f"  {k}: {v}")
-    print(f"wrote {Path(args.out) / f'best_{args.optimizer}.yaml'}")
+    print(f"wrote {Path(args.out) / f'best_{'polish_' if polish else ''}{args.optimizer}.yaml'}")
     return 0

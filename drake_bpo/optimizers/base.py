@@ -43,8 +43,10 @@ if TYPE_CHECKING:
 
 #: ``cost`` is the evaluation's cost (cycle time or failure cost) [s]; ``score`` the objective the optimizer
 #: was told (= ``cost`` for the plain objective, see ``Result.objective``); ``best_cost`` the best score so far
+#: ``phase`` is ``search`` (the optimizer's candidate) or ``polish`` (the polish stage's, see
+#: ``drake_bpo.optimizers.polish``)
 TRACE_COLUMNS = ("eval", "cpu_time", "wall_time", "cost", "success", "stage", "reason", "params", "best_cost",
-                 "score")
+                 "score", "phase")
 
 
 def better(success: bool, cost: float, best_success: bool | None, best_cost: float) -> bool:
@@ -301,7 +303,7 @@ class RunResult:
 
 
 def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[dict], None] | None = None,
-        stop: Callable[[], bool] | None = None, max_evals: int | None = None) -> RunResult:
+        stop: Callable[[], bool] | None = None, max_evals: int | None = None, polish=None) -> RunResult:
     """The loop that joins an optimizer to the evaluator: ask, evaluate, tell, record.
 
     ``evaluator`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a
@@ -309,35 +311,47 @@ def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[d
     the optimizer is told an :class:`Evaluation` of ``Result.objective``, the success and the CPU
     seconds of the ``evaluate`` call, and the best is the best by the objective.
 
+    ``polish``: a :class:`~drake_bpo.optimizers.polish.PolishSettings`; when it is due (its share of the
+    budget, or of ``max_evals``, left, and a success found) the candidates come from a
+    :class:`~drake_bpo.optimizers.polish.Polisher` around the best so far instead of the optimizer.
+    None or a share of 0: the optimizer alone.
+
     Stops when the budget is spent, ``stop()`` returns True, the optimizer is done, or after
     ``max_evals``; a KeyboardInterrupt also stops it and the best so far is returned."""
     space = optimizer.space
     res = RunResult(optimizer.name, space.name, optimizer.seed, None, None)
     wall0 = time.perf_counter()
+    asker, phase = optimizer, "search"
     try:
-        while not budget.exhausted() and not optimizer.done and not (stop and stop()):
+        while not budget.exhausted() and not asker.done and not (stop and stop()):
             if max_evals is not None and len(res.trace) >= max_evals:
                 res.stopped = "max_evals"
                 break
-            params = space.clip(optimizer.ask())
+            if (phase == "search" and polish is not None and res.best is not None and res.best.success
+                    and polish.starts(budget.used(), budget.seconds, len(res.trace), max_evals)):
+                from drake_bpo.optimizers.polish import Polisher
+
+                asker, phase = Polisher(space, res.best_params, objective_of(res.best), optimizer.seed,
+                                        sigma=polish.sigma), "polish"
+            params = space.clip(asker.ask())
             if budget.exhausted():  # the optimizer's own work may have spent the rest
                 break
             t0 = time.process_time()
             result = evaluator.evaluate(space.to_pose(params), deadline=budget.deadline)
             score = objective_of(result)
-            optimizer.tell(params, Evaluation(score, bool(result.success), time.process_time() - t0))
+            asker.tell(params, Evaluation(score, bool(result.success), time.process_time() - t0))
             if better(result.success, score, None if res.best is None else res.best.success,
                       math.inf if res.best is None else objective_of(res.best)):
                 res.best, res.best_params = result, params.copy()
             row = {"eval": len(res.trace), "cpu_time": budget.used(), "wall_time": time.perf_counter() - wall0,
                    "cost": float(result.cost), "success": bool(result.success), "stage": result.stage,
                    "reason": result.reason, "params": params.tolist(), "best_cost": objective_of(res.best),
-                   "score": float(score)}
+                   "score": float(score), "phase": phase}
             res.trace.append(row)
             if on_eval:
                 on_eval(row)
         else:
-            res.stopped = "done" if optimizer.done else ("stop" if stop and stop() else "budget")
+            res.stopped = "done" if asker.done else ("stop" if stop and stop() else "budget")
     except KeyboardInterrupt:
         res.stopped = "interrupted"
     res.cpu_time = budget.used()

@@ -68,12 +68,22 @@ class CMAES(OneAtATime):
         self._bounds = np.column_stack([space.lower, space.upper]).astype(float)[self._free]
         #: restarts so far; ``cma`` is the current run (read it, don't drive it)
         self.restarts = 0
-        self.cma: CMA | None = self._new_run(self._bounds.mean(axis=1), pop or None) if self._free.any() else None
+        self._sigma = float(p["sigma0"])
+        self.cma: CMA | None = self._new_run(self._first_mean(), pop or None) if self._free.any() else None
         self._generation: list[tuple[np.ndarray, float]] = []
+
+    def _first_mean(self) -> np.ndarray:
+        """Where the first run starts (free coordinates): the centre of the bounds."""
+        return self._bounds.mean(axis=1)
+
+    def _restart(self) -> CMA:
+        """The run after one that stopped (IPOP): a uniform random mean, the population times ``inc_popsize``."""
+        mean = self.rng.uniform(self._bounds[:, 0], self._bounds[:, 1])
+        return self._new_run(mean, self.cma.population_size * self._inc)
 
     def _new_run(self, mean: np.ndarray, population_size: int | None) -> CMA:
         width = self._bounds[:, 1] - self._bounds[:, 0]
-        return CMA(mean=mean, sigma=float(self.params["sigma0"]), bounds=self._bounds, cov=np.diag(width**2),
+        return CMA(mean=mean, sigma=self._sigma, bounds=self._bounds, cov=np.diag(width**2),
                    population_size=population_size, seed=int(self.rng.integers(0, 2**31 - 1)))
 
     def _propose(self) -> np.ndarray:
@@ -87,5 +97,4 @@ class CMAES(OneAtATime):
         self._generation = []
         if self.cma.should_stop():
             self.restarts += 1
-            mean = self.rng.uniform(self._bounds[:, 0], self._bounds[:, 1])
-            self.cma = self._new_run(mean, self.cma.population_size * self._inc)
+            self.cma = self._restart()

@@ -102,11 +102,14 @@ class RunSpec:
     goal_order: str = "task"
     robot: dict = field(default_factory=dict)
     solver: dict = field(default_factory=dict)
+    #: the polish stage's settings (``PolishSettings`` fields: share, sigma); {}: no polish
+    polish: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "task_file", Path(self.task_file))
         object.__setattr__(self, "robot", dict(self.robot or {}))
         object.__setattr__(self, "solver", dict(self.solver or {}))
+        object.__setattr__(self, "polish", dict(self.polish or {}))
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "budget_s", float(self.budget_s))
         object.__setattr__(self, "failure_cost", float(self.failure_cost))
@@ -140,6 +143,7 @@ class RunSpec:
         """The run's :class:`~drake_bpo.run_config.RunConfig`, what the run is made of and its record
         carries (this spec is the grid's key of it: its id, its place in the results folder)."""
         from drake_bpo.config import solver_options
+        from drake_bpo.optimizers.polish import PolishSettings
         from drake_bpo.run_config import RobotConfig, RunConfig, file_sha256
 
         robot = RobotConfig.of_urdf(self.robot.get("path"), self.robot.get("tcp"), self.robot.get("limits"),
@@ -148,7 +152,8 @@ class RunSpec:
                          optimizer=self.optimizer, params=dict(self.params), space=self.space,
                          budget_s=self.budget_s, seed=self.seed, robot=robot,
                          solver=solver_options(self.solver, failure_cost=self.failure_cost,
-                                               goal_order=self.goal_order))
+                                               goal_order=self.goal_order),
+                         polish=PolishSettings(**self.polish))
 
     @property
     def task_id(self) -> str | None:
@@ -162,7 +167,7 @@ class RunSpec:
         the file cannot be read); the 8-hex ``<hash>``
         covers the task file's content, the budget, the failure cost, the hyperparameters, the goal
         order and, only where they are given (so that the ids of the other runs stay as they were), a URDF
-        robot's arguments and file content and the solver settings."""
+        robot's arguments and file content, the solver settings and the polish stage."""
         digest, task_id = task_fingerprint(self.task_file)
         if task_id:  # the last two telling parts: 3g_3o-0, Case2b-Schunk_DMU_125P_0, edge_case-oven_hard_0
             parts = [p for p in task_id.split("/") if p and not p.startswith("variable_base") and p != "with_torque"]
@@ -175,6 +180,8 @@ class RunSpec:
             fields.append(_file_digest(self.robot.get("path")))
         if self.solver:
             fields.append(json.dumps(self.solver, sort_keys=True, default=str))
+        if self.polish.get("share"):
+            fields.append(json.dumps({"polish": self.polish}, sort_keys=True))
         key = json.dumps(fields)
         h = hashlib.sha1(key.encode()).hexdigest()[:8]
         return f"{_slug(name)}__{_slug(self.optimizer)}__{_slug(self.space)}__s{self.seed}__{h}"

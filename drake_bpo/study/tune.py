@@ -44,6 +44,15 @@ TUNABLE = ("ga", "bo", "sgd", "tpe", "cmaes")
 
 
 # ---- the search spaces: from each optimizer's schema ---------------------------------------------------
+def polish_space(trial) -> dict[str, Any]:
+    """Sample the polish stage's settings (``share``, ``sigma``: ``drake_bpo.optimizers.polish.SCHEMA``)
+    on an Optuna trial, for ``drake-bpo tune --polish``."""
+    from drake_bpo.optimizers.polish import SCHEMA
+    from drake_bpo.optimizers.schema import suggest
+
+    return suggest("polish", SCHEMA, trial)
+
+
 def search_space(optimizer: str, trial) -> dict[str, Any]:
     """Sample one hyperparameter set of ``optimizer`` from its search space (define-by-run).
 
@@ -124,15 +133,22 @@ class SolveEvaluator:
     evaluations (a base pose's cost is a function of the pose), so trials stay independent of each
     other and of their order."""
 
-    def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
+    def __init__(self, optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int,
+                 polish: bool = False):
         self.config = tuning_config(optimizer, space, budget_s, failure_cost, seed)
         self.failure_cost = float(failure_cost)
+        #: the sampled set is the polish stage's (``share``, ``sigma``), the optimizer's hyperparameters
+        #: keep their defaults
+        self.polish = bool(polish)
 
     def __call__(self, path: Path, params: dict) -> TaskScore:
         from dataclasses import replace
 
+        from drake_bpo.run_config import PolishSettings
+
         task, solver = task_solver(path, self.config)
-        config = replace(self.config, task=str(Path(path).resolve()), params=dict(params))
+        config = replace(self.config, task=str(Path(path).resolve()),
+                         **({"polish": PolishSettings(**params)} if self.polish else {"params": dict(params)}))
         result, _ = solve_task(task, config, solver=solver)
         if result.stopped == "interrupted":  # run() keeps the best so far on Ctrl-C; a tuning must stop
             raise KeyboardInterrupt
@@ -209,13 +225,15 @@ def _storage(url: str):
 
 
 def best_params(study, optimizer: str) -> dict[str, Any]:
-    """The optimizer hyperparameters of the study's best trial (mapped from the Optuna parameters)."""
+    """The optimizer hyperparameters (the polish stage's settings, for a study of ``tune --polish``) of
+    the study's best trial (mapped from the Optuna parameters)."""
     import optuna
 
     best = study.best_trial
     params = best.user_attrs.get("params")
     if params is None:
-        params = search_space(optimizer, optuna.trial.FixedTrial(best.params))
+        fixed = optuna.trial.FixedTrial(best.params)
+        params = polish_space(fixed) if study.user_attrs.get("tunes") == "polish" else search_space(optimizer, fixed)
     return dict(params)
 
 
@@ -239,9 +257,13 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
     best = study.best_trial
     params = {k: _plain(v) for k, v in best_params(study, optimizer).items()}
     counts = {s.name.lower(): sum(t.state == s for t in trials) for s in optuna.trial.TrialState}
+    polish = study.user_attrs.get("tunes") == "polish"
+    if polish:  # the tuned set is the polish stage's; the optimizer ran with its defaults
+        params, polish_settings = {}, params
     data: dict[str, Any] = {
         "optimizer": optimizer,
-        "params": params,
+        "params": dict(params),
+        **({"polish": dict(polish_settings)} if polish else {}),
         "study_name": study.study_name,
         "best_value_s": float(best.value),
         "best_trial": best.number,
@@ -250,10 +272,14 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
         "n_complete": counts.get("complete", 0),
         "n_pruned": counts.get("pruned", 0),
         **(provenance or {}),
-        **({"config": {**provenance["config"], "params": params}} if provenance and "config" in provenance else {}),
+        **({"config": {**provenance["config"], "params": dict(params),
+                       **({"polish": dict(polish_settings)} if polish else {})}}
+           if provenance and "config" in provenance else {}),
         "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    header = (f"# drake_bpo tune: best {optimizer} hyperparameters of study {study.study_name!r}\n"
+    what = f"polish settings (drake-bpo solve --polish SHARE --polish-sigma SIGMA) of {optimizer}" if polish \
+        else f"{optimizer} hyperparameters"
+    header = (f"# drake_bpo tune: best {what} of study {study.study_name!r}\n"
               f"# objective: mean best cost [s] over {len(data.get('tasks', [])) or '?'} tasks "
               f"(cycle time, failure cost on failure); lower is better\n"
               f"# read with drake_bpo.config.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
@@ -277,8 +303,10 @@ def _check_config(study, config: dict[str, Any]) -> None:
 def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, space: str = "xyz",
          failure_cost: float = 20.0, storage: str | None = None, study_name: str | None = None, seed: int = 1,
          out_dir: Path = Path("out/tune"), evaluate: Evaluate | None = None,
-         pruner_startup_trials: int = 5, pruner_warmup_steps: int = 1):
-    """Tune ``optimizer``'s hyperparameters on ``tasks``; returns the ``optuna.Study``.
+         pruner_startup_trials: int = 5, pruner_warmup_steps: int = 1, polish: bool = False):
+    """Tune ``optimizer``'s hyperparameters on ``tasks`` — or, with ``polish``, the polish stage it ends
+    with (``share``, ``sigma``; any optimizer, its hyperparameters at their defaults) —; returns the
+    ``optuna.Study``.
 
     Each trial samples hyperparameters (:func:`search_space`), runs the optimizer once on every task in
     the given order with a CPU budget of ``budget_s`` [s] per task (seed ``seed``), reports the running
@@ -297,12 +325,14 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
         pruner_startup_trials, pruner_warmup_steps: the MedianPruner's ``n_startup_trials`` (completed
             trials before any pruning) and ``n_warmup_steps`` (tasks before a trial can be pruned).
 
-    Side effects: ``<out_dir>/best_<optimizer>.yaml`` after every completed trial and at the end.
+    Side effects: ``<out_dir>/best_<optimizer>.yaml`` (``best_polish_<optimizer>.yaml`` with ``polish``,
+    its settings under ``polish:``) after every completed trial and at the end.
     """
     import optuna
 
-    if optimizer not in TUNABLE:
-        raise DrakeBpoError(f"cannot tune {optimizer!r}; tunable: {list(TUNABLE)}")
+    if not polish and optimizer not in TUNABLE:
+        raise DrakeBpoError(f"cannot tune {optimizer!r}; tunable: {list(TUNABLE)} (any optimizer's polish "
+                            "stage: --polish)")
     tasks = [Path(t) for t in tasks]
     if not tasks:
         raise DrakeBpoError("no tuning tasks")
@@ -311,8 +341,8 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     url = storage or default_storage(out_dir)
-    name = study_name or default_study_name(optimizer, space, budget_s)
-    evaluate = evaluate or SolveEvaluator(optimizer, space, budget_s, failure_cost, seed)
+    name = study_name or default_study_name(("polish_" if polish else "") + optimizer, space, budget_s)
+    evaluate = evaluate or SolveEvaluator(optimizer, space, budget_s, failure_cost, seed, polish=polish)
 
     try:
         study = optuna.create_study(storage=_storage(url), study_name=name, direction="minimize",
@@ -323,7 +353,8 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
         first = (str(e).strip().splitlines() or [type(e).__name__])[0]
         raise DrakeBpoError(f"--storage {url!r}: cannot open the Optuna storage: {first}") from None
     config = {"optimizer": optimizer, "space": space, "budget_s": float(budget_s),
-              "failure_cost": float(failure_cost), "tasks_digest": tasks_digest(tasks), "n_tasks": len(tasks)}
+              "failure_cost": float(failure_cost), "tasks_digest": tasks_digest(tasks), "n_tasks": len(tasks),
+              **({"tunes": "polish"} if polish else {})}
     _check_config(study, config)
     existing = len(study.get_trials(deepcopy=False))
     sampler_seed = seed
@@ -341,10 +372,10 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
                   # the runs' configuration (its params: the best trial's, set by export_best), what ran them
                   "config": tuning_config(optimizer, space, budget_s, failure_cost, seed).to_json(),
                   "versions": versions()}
-    yaml_path = out_dir / f"best_{optimizer}.yaml"
+    yaml_path = out_dir / f"best_{'polish_' if polish else ''}{optimizer}.yaml"
 
     def objective(trial) -> float:
-        params = search_space(optimizer, trial)
+        params = polish_space(trial) if polish else search_space(optimizer, trial)
         trial.set_user_attr("params", params)
         costs: list[float] = []
         successes = 0
