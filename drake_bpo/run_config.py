@@ -154,10 +154,11 @@ class RobotConfig:
         return "the study's modular robot" if self.urdf is None else f"{Path(self.urdf).name} (TCP {self.tcp or 'default'})"
 
 
-#: the tuned share of the budget ``solve`` polishes with (``drake-bpo tune --polish``; README, "Polish")
-SOLVE_SHARE = 0.2
-#: the default initial step of the polish, a fraction of each coordinate's width
-SIGMA = 0.02
+#: the share of the budget ``solve`` polishes with, and the polish's initial step (a fraction of each
+#: coordinate's width): tuned with ``drake-bpo tune --polish --optimizer random`` on BPO24 hard 0, 4, 7, 9
+#: (60 s CPU, ``xyz_rotvec``, 10 trials; the best, 0.112 and 0.0098, rounded; README, "The polish stage")
+SOLVE_SHARE = 0.1
+SIGMA = 0.01
 
 
 @dataclass(frozen=True)

@@ -309,6 +309,10 @@ def test_convergence_plot_is_inline_svg(page, placed):
     assert f"{len(trace)} evaluations, {sum(r['success'] for r in trace)} of them successful" in caption
     # The marks: the best line, the evaluations (failures above), the first success and the placements.
     assert len(re.findall(r"<path ", section)) > len(trace) // 10
+    # solve polishes by default: the stage is shaded and counted
+    polished = [r for r in trace if r["phase"] == "polish"]
+    assert polished and f"Shaded: the polish stage, {len(polished)} evaluations" in caption
+    assert f"{min(r['cost'] for r in trace if r['success']):.3f} s at the end" in caption
 
 
 def _transforms(messages: list[bytes]) -> dict[str, np.ndarray]:

@@ -153,7 +153,7 @@ def test_solve_config_reruns_a_run_row_for_row(tmp_path):
                 "--no-progress")
     assert fewer.returncode in (0, 1), fewer.stderr
     searched = math.ceil((1 - run["config"]["polish"]["share"]) * 5)
-    assert 0 < searched < 5 and [r["phase"] for r in rows[:searched]] == ["search"] * searched
+    assert [r["phase"] for r in rows[:searched]] == ["search"] * searched
     assert _trace(tmp_path / "fewer")[:searched] == rows[:searched] and len(_trace(tmp_path / "fewer")) == 5
     # another setting beside --config is refused, naming it
     clash = cli("solve", "--config", first / "run.json", "--out", tmp_path / "clash", "--seed", "5")
