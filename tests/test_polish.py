@@ -130,3 +130,27 @@ def test_solve_polishes_by_default_and_polish_0_switches_it_off(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", "--polish", "1.5"], capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode == 2 and "--polish" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_tune_polish_tunes_the_share_and_step_of_any_optimizer(tmp_path):
+    """A real (tiny) tuning of random search's polish: the sampled settings are what its runs used and
+    what best_polish_random.yaml says."""
+    import yaml
+
+    from drake_bpo.optimizers.polish import SCHEMA
+    from drake_bpo.study.tune import tune
+
+    task = example_task_path("simple_1")
+    study = tune("random", [task], trials=2, budget_s=1.5, storage=f"sqlite:///{tmp_path / 'db'}", study_name="p",
+                 seed=2, out_dir=tmp_path, polish=True)
+    done = [t for t in study.trials if t.value is not None]
+    assert done and all(set(t.params) == {"share", "sigma"} for t in done)
+    share, sigma = (p.tune for p in SCHEMA)
+    for t in done:
+        assert share.low <= t.params["share"] <= share.high and sigma.low <= t.params["sigma"] <= sigma.high
+    data = yaml.safe_load((tmp_path / "best_polish_random.yaml").read_text())
+    assert data["params"] == {} and data["polish"] == study.best_trial.params
+    assert data["config"]["polish"] == study.best_trial.params and data["config"]["optimizer"] == "random"
+    refused = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "tune", "--optimizer", "random", "--tasks",
+                              str(task), "--out", str(tmp_path / "t")], capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "--polish" in refused.stderr and "Traceback" not in refused.stderr

@@ -59,9 +59,10 @@ def exported_arm(tmp_path_factory) -> tuple[Path, Path]:
 OPTION_SETS = {
     # the issue's: random search, seed 3, on the bundled example, no repairs and fewer IK flips (main
     # re-evaluated its 11.040 s as 10.900 s with the default options); Drake's IK instead of the closed
-    # form, whose postures do not depend on the flips
+    # form, whose postures do not depend on the flips; the search without the polish, as the issue ran it
     "repairs_and_flips": ("simple_0", ("--optimizer", "random", "--seed", "3", "--max-evals", "30"),
-                          "solver:\n  motion: {max_repairs: 0}\n  ik: {analytic: false, flip_solves: 2}\n", []),
+                          "solver:\n  motion: {max_repairs: 0}\n  ik: {analytic: false, flip_solves: 2}\n",
+                          ["--polish", "0"]),
     # the robust objective, the file's goal order, another failure cost, longer dwells
     "robust": ("simple_1", ("--optimizer", "dummy"), "solver:\n  timeout: 8.0\n  dwell: 0.2\n",
                ["--objective", "robust", "--robust-probes", "2", "--goal-order", "file", "--failure-cost", "30"]),
