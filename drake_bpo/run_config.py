@@ -188,10 +188,13 @@ class PolishSettings:
         if not self.enabled:
             return False
         if max_evals is not None:
-            return evals >= math.ceil((1.0 - self.share) * max_evals)
+            return evals >= self.search_evals(max_evals)
         return used_s >= (1.0 - self.share) * budget_s
 
-
+    def search_evals(self, max_evals: int) -> int:
+        """The evaluations of a run with ``max_evals`` before its polish: ⌈(1 − share)·max_evals⌉ (the
+        product rounded at 1e-9 first, so that 0.9 × 20 is 18, not 19)."""
+        return math.ceil(round((1.0 - self.share) * max_evals, 9))
 
 
 def _type_names() -> dict[str, Any]:

@@ -5,7 +5,6 @@ the incumbent by a better base."""
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 
@@ -55,7 +54,8 @@ def test_the_polish_starts_at_its_share_and_only_improves_the_incumbent(solver):
     n, share = 40, 0.5
     plain = _run(solver, "random", n)
     polished = _run(solver, "random", n, PolishSettings(share=share, sigma=0.02))
-    switch = math.ceil((1 - share) * n)
+    switch = PolishSettings(share=share).search_evals(n)
+    assert switch == 20
     assert any(r["success"] for r in plain.trace[:switch]), "the test needs a success before the switch"
     # the search part is the optimizer's, unchanged; from the switch on every candidate is the polish's
     assert _same(polished.trace[:switch]) == _same(plain.trace[:switch])
@@ -125,7 +125,8 @@ def test_solve_polishes_by_default_and_polish_0_switches_it_off(tmp_path):
     on, trace_on = solve()
     off, trace_off = solve("--polish", "0")
     assert on["config"]["polish"]["share"] == SOLVE_SHARE and off["config"]["polish"]["share"] == 0.0
-    assert sum(line.endswith(",polish") for line in trace_on) == 20 - math.ceil((1 - SOLVE_SHARE) * 20)
+    assert sum(line.endswith(",polish") for line in trace_on) == 20 - PolishSettings(share=SOLVE_SHARE).search_evals(20)
+    assert PolishSettings(share=0.1).search_evals(20) == 18 and PolishSettings(share=0.25).search_evals(10) == 8
     assert not any(line.endswith(",polish") for line in trace_off)
     bad = subprocess.run([sys.executable, "-m", "drake_bpo.cli", "solve", "--polish", "1.5"], capture_output=True,
                          text=True, timeout=120)

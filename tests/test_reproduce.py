@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -153,7 +152,9 @@ def test_solve_config_reruns_a_run_row_for_row(tmp_path):
     fewer = cli("solve", "--config", first / "run.json", "--out", tmp_path / "fewer", "--max-evals", "5",
                 "--no-progress")
     assert fewer.returncode in (0, 1), fewer.stderr
-    searched = math.ceil((1 - run["config"]["polish"]["share"]) * 5)
+    from drake_bpo.run_config import PolishSettings
+
+    searched = PolishSettings(share=run["config"]["polish"]["share"]).search_evals(5)
     assert [r["phase"] for r in rows[:searched]] == ["search"] * searched
     assert _trace(tmp_path / "fewer")[:searched] == rows[:searched] and len(_trace(tmp_path / "fewer")) == 5
     # another setting beside --config is refused, naming it
