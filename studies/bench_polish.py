@@ -14,7 +14,7 @@ grow together and a stopped study has complete pairs.
 the long runs, and OUT; ``drake_bpo.best_known``), then per optimizer and overall, with and without the
 polish: the median and p90 gap of the runs with a valid success; the one-sided Wilcoxon signed-rank test
 of the pairs (polish < plain, per task; a failed run counts with the failure cost); the success rate per
-set (hard, edge medium, edge hard). Which code ran each: the ``code`` column of the runs.
+set (hard, edge medium, edge hard). Only complete pairs count, and not those where both runs failed. Which code ran each: the ``code`` column of the runs.
 """
 
 from __future__ import annotations
@@ -67,10 +67,19 @@ def figures(args) -> None:
     runs = runs[runs["budget_s"] == args.budget]
     runs["kind"] = runs["folder"].map(lambda f: Path(f).name)
     runs["set"] = runs["task_id"].map(task_set)
+    runs["ok"] = runs["success"] & runs["valid"]
+    # complete pairs only (a study under way has the plain half of its last task), and not the pairs where
+    # both failed (a task no base can reach: the precheck stops both at once)
+    key = ["task_id", "optimizer"]
+    halves = runs.groupby(key)["kind"].transform("nunique")
+    some = runs.groupby(key)["ok"].transform("any")
+    unreachable = runs[(halves == 2) & ~some].drop_duplicates("task_id")["task_id"].tolist()
+    runs = runs[(halves == 2) & some]
     long = every[every["budget_s"] > args.budget]
     print(f"best known from {len(every)} runs ({len(long)} longer than {args.budget:g} s) in "
           f"{', '.join(map(str, sources))}: {len(table)} entries")
-    print(f"code: {', '.join(sorted(set(runs['code'])))}\n")
+    print(f"code: {', '.join(sorted(set(runs['code'])))}; {runs['task_id'].nunique()} tasks with complete pairs, "
+          f"{len(unreachable)} where both halves failed left out: {', '.join(t.split('/')[-1] for t in unreachable) or '-'}\n")
     pd.set_option("display.width", 200)
     rows = []
     for opt in [*sorted(set(runs["optimizer"])), "all"]:
@@ -89,9 +98,8 @@ def figures(args) -> None:
         rows.append(row)
     print("gap to the best known, single runs (valid successes), and the paired test per task:")
     print(pd.DataFrame(rows).to_string(index=False))
-    print("\nsuccess rate per set:")
-    rate = runs.assign(ok=runs["success"] & runs["valid"]).pivot_table(index=["set", "optimizer"], columns="kind",
-                                                                        values="ok", aggfunc="mean")
+    print("\nsuccess rate per set (the tasks where some half succeeded):")
+    rate = runs.pivot_table(index=["set", "optimizer"], columns="kind", values="ok", aggfunc="mean")
     print(rate.map(lambda v: f"{v:.0%}").to_string())
 
 
