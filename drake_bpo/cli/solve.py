@@ -163,7 +163,8 @@ def _solve_locked(args, config, task, task_file: str, out: Path, prog: str) -> i
     progress = (not args.no_progress) and sys.stderr.isatty()
     print(f"task {task.id} ({task_file}); optimizer {config.optimizer}, space {config.space}, "
           f"budget {config.budget_s:g} s CPU" + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations")
-          + f", seed {config.seed}, objective {config.objective}")
+          + f", seed {config.seed}, objective {config.objective}"
+          + (f", the last {config.polish.share:.0%} polished" if config.polish.enabled else ""))
     # task_file absolute: view DIR and the report page find the task from any working folder
     summary: dict[str, Any] = {"task": task.id, "task_file": str(Path(task_file).resolve()),
                                "optimizer": config.optimizer, "goal_order": config.solver.goal_order,
@@ -234,8 +235,10 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
                     "valid": report.valid, "invalid_reasons": report.reasons})
     xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
     score = f" (score {best.objective:.3f} s)" if config.objective != "plain" else ""
+    polished = result.trace[figures["best_eval"]].get("phase") == "polish"
     print(f"best cycle time {best.cost:.3f} s{score}, found at evaluation {figures['best_eval'] + 1} of "
-          f"{len(result.trace)} after {figures['best_cpu_s']:.1f} s CPU; base at ({xyz}) m")
+          f"{len(result.trace)}{' (in the polish)' if polished else ''} after {figures['best_cpu_s']:.1f} s CPU; "
+          f"base at ({xyz}) m")
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
           f"validator: {'valid' if report.valid else 'INVALID'}")
     if getattr(args, "best_known_table", None) is not None:
