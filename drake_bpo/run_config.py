@@ -232,7 +232,7 @@ class RunConfig:
         solver: the solver's options, whole (failure cost [s], goal order, timeout [s], margins [m],
             scene, IK and motion groups).
         robot: :class:`RobotConfig`.
-        polish: the polish stage at the end of the run (``drake_bpo.optimizers.polish.PolishSettings``);
+        polish: the polish stage at the end of the run (:class:`PolishSettings`, see ``drake_bpo.optimizers.polish``);
             its default share 0 runs the optimizer alone, as the study did and as every configuration
             recorded before the stage existed reads back; ``solve`` polishes by default.
     """

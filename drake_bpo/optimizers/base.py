@@ -38,6 +38,7 @@ from drake_bpo.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.kinematics import Kinematics
+    from drake_bpo.run_config import PolishSettings
 
 # pandas is imported inside RunResult.trace_frame, the one method that needs it
 
@@ -303,7 +304,8 @@ class RunResult:
 
 
 def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[dict], None] | None = None,
-        stop: Callable[[], bool] | None = None, max_evals: int | None = None, polish=None) -> RunResult:
+        stop: Callable[[], bool] | None = None, max_evals: int | None = None,
+        polish: "PolishSettings | None" = None) -> RunResult:
     """The loop that joins an optimizer to the evaluator: ask, evaluate, tell, record.
 
     ``evaluator`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a
@@ -311,7 +313,7 @@ def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[d
     the optimizer is told an :class:`Evaluation` of ``Result.objective``, the success and the CPU
     seconds of the ``evaluate`` call, and the best is the best by the objective.
 
-    ``polish``: a :class:`~drake_bpo.optimizers.polish.PolishSettings`; when it is due (its share of the
+    ``polish``: a :class:`~drake_bpo.run_config.PolishSettings`; when it is due (its share of the
     budget, or of ``max_evals``, left, and a success found) the candidates come from a
     :class:`~drake_bpo.optimizers.polish.Polisher` around the best so far instead of the optimizer.
     None or a share of 0: the optimizer alone.

@@ -143,8 +143,7 @@ class RunSpec:
         """The run's :class:`~drake_bpo.run_config.RunConfig`, what the run is made of and its record
         carries (this spec is the grid's key of it: its id, its place in the results folder)."""
         from drake_bpo.config import solver_options
-        from drake_bpo.optimizers.polish import PolishSettings
-        from drake_bpo.run_config import RobotConfig, RunConfig, file_sha256
+        from drake_bpo.run_config import PolishSettings, RobotConfig, RunConfig, file_sha256
 
         robot = RobotConfig.of_urdf(self.robot.get("path"), self.robot.get("tcp"), self.robot.get("limits"),
                                     self.robot.get("package_paths") or ()) if self.robot else RobotConfig()
