@@ -171,7 +171,7 @@ def gaps(runs, table):
 
 def read_table(path: str | Path):
     """A best-known table written by ``studies/best_known.py`` (CSV of :data:`TABLE_COLUMNS`); InputError
-    naming the file and the missing column."""
+    naming the file and the missing column, or the line of a cycle time that is not a positive number."""
     import pandas as pd
 
     try:
@@ -181,6 +181,13 @@ def read_table(path: str | Path):
     for c in (*KEY, "best_cost_s"):
         if c not in df.columns:
             raise InputError(path, c, "column missing (not a best-known table)")
+    cost = pd.to_numeric(df["best_cost_s"], errors="coerce")
+    bad = ~(cost > 0) | ~cost.map(math.isfinite)
+    if bad.any():
+        row = int(bad.to_numpy().argmax())
+        raise InputError(path, f"line {row + 2}: best_cost_s",
+                         f"expected a positive cycle time in s, got {df['best_cost_s'].iloc[row]!r}")
+    df["best_cost_s"] = cost
     return df
 
 

@@ -78,3 +78,7 @@ def test_a_bad_table_is_refused_before_the_search(tmp_path):
     run = cli("solve", "--budget", "300", "--out", tmp_path / "s", "--best-known", bad, timeout=120)
     assert run.returncode == 1 and str(bad) in run.stderr and "goal_order" in run.stderr
     assert "Traceback" not in run.stderr and not (tmp_path / "s" / "trace.csv").exists()
+    bad.write_text("task_id,space,goal_order,robot,best_cost_s\nx,xyz,task,modular,12.5\ny,xyz,task,modular,abc\n")
+    run = cli("solve", "--budget", "300", "--out", tmp_path / "s2", "--best-known", bad, timeout=120)
+    assert run.returncode == 1 and f"{bad}: line 3: best_cost_s" in run.stderr and "'abc'" in run.stderr
+    assert "Traceback" not in run.stderr
