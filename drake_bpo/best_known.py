@@ -205,7 +205,7 @@ def gap_line(table, task_id: str, config, cost_s: float) -> str:
                  & (table["robot"] == robot)]
     if rows.empty:
         return f"best known: the table has none for {task_id} in {space}, goal order {order}, robot {robot}"
-    best = rows.iloc[0]
+    best = rows.loc[rows["best_cost_s"].idxmin()]  # a table joined from several holds a key more than once
     known = float(best["best_cost_s"])
     gap = cost_s / known - 1.0
     where = f"{best.get('optimizer', '?')}, {float(best.get('budget_s', math.nan)):g} s"
