@@ -1,6 +1,6 @@
 """Re-time the published solution's tour with our robot's limits.
 
-The published solution (``/work/shared/bpo24/paper_results/sol_edge_case.json``, task
+The published solution (``../shared/bpo24/paper_results/sol_edge_case.json``, task
 base_opt/edge_case/mystic_field_hard_0, cost 9.70 s) moves along three straight joint segments, rest to
 rest, through its three goal configurations, starting and ending at the last goal. This script
 
@@ -19,7 +19,6 @@ Run: ``.venv/bin/python studies/retime_published.py [path/to/solution.json]``
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,4 +151,10 @@ def main(path: Path = PUBLISHED) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else PUBLISHED)
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    parser.add_argument("solution", type=Path, nargs="?", default=PUBLISHED,
+                        help=f"a CoBRA solution with goal2time marks (default {PUBLISHED})")
+    main(parser.parse_args().solution)
