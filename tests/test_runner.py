@@ -425,7 +425,9 @@ def test_ray_crashed_timeout_and_error_runs(tmp_path, ray_head, monkeypatch):
     specs = [RunSpec(TASKS[0], "test_segfault", "xyz", 1, BUDGET, 20.0),
              RunSpec(TASKS[0], "test_sleep", "xyz", 1, BUDGET, 20.0),
              RunSpec(tmp_path / "missing.json", "dummy", "xyz", 1, BUDGET, 20.0)]
-    runs = run_grid(specs, tmp_path / "out", ray_address=ray_head, wall_limit=8.0, progress=False)
+    # the wall limit covers a Ray worker's start (Drake's import): 8 s timed all three out when the 2 cores
+    # were busy with other jobs; the sleeper sleeps 600 s, so 30 s still tells it apart
+    runs = run_grid(specs, tmp_path / "out", ray_address=ray_head, wall_limit=30.0, progress=False)
     assert list(runs["status"]) == ["crashed", "timeout", "error"], runs[["run_id", "status", "error"]].to_string()
     assert "WorkerCrashedError" in runs["error"][0] and "missing.json" in runs["error"][2]
     assert len(load_runs(tmp_path / "out")) == 3
