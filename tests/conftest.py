@@ -23,7 +23,9 @@ def bpo24_available() -> bool:
     return SIMPLE.is_dir()
 
 
-needs_bpo24 = pytest.mark.skipif(not bpo24_available(), reason="../shared/bpo24 is not next to the project")
+#: why a case that needs the BPO24 data skips on a machine without it
+NO_BPO24 = "../shared/bpo24 is not next to the project"
+needs_bpo24 = pytest.mark.skipif(not bpo24_available(), reason=NO_BPO24)
 
 
 @pytest.fixture(scope="session")

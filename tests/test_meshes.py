@@ -17,7 +17,7 @@ import pytest
 
 from drake_bpo import meshes
 from drake_bpo.errors import InputError
-from tests.conftest import BPO24, bpo24_available
+from tests.conftest import BPO24, NO_BPO24, bpo24_available
 
 TASKS = BPO24 / "tasks"
 LIU = TASKS / "Liu2020/Case2b/variable_base_xyz_any_rot"
@@ -67,7 +67,7 @@ def cache(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def machines(cache) -> dict[str, Machine]:
     if not bpo24_available():
-        pytest.skip("../shared/bpo24 is not next to the project (its Liu2020 machine meshes)")
+        pytest.skip(f"{NO_BPO24} (its Liu2020 machine meshes)")
     import trimesh
 
     out = {}

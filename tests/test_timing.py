@@ -11,7 +11,7 @@ import pytest
 
 from drake_bpo import timing as tm
 from drake_bpo.robot import Limits
-from tests.conftest import SIMPLE, bpo24_available
+from tests.conftest import NO_BPO24, SIMPLE, bpo24_available
 
 TASK = SIMPLE / "0.json"
 
@@ -23,7 +23,7 @@ def scene():
     """The scene of a real study task (its gravity, time step, robot), without its obstacles: timing
     ignores obstacles, and this keeps these tests independent of the obstacle geometry code."""
     if not bpo24_available():
-        pytest.skip("../shared/bpo24 is not next to the project (its task 3g_3o/0 gives the scene)")
+        pytest.skip(f"{NO_BPO24} (its task 3g_3o/0 gives the scene)")
     from drake_bpo.scene import Scene
     from drake_bpo.task import load_task
 
