@@ -305,6 +305,80 @@ def pose_to_json(X: RigidTransform) -> list[list[float]]:
     return m
 
 
+# ---------------------------------------------------------------------------------------- object fields
+
+
+@dataclass(frozen=True)
+class Fields:
+    """The fields of one JSON object ``obj`` at JSON path ``path`` of ``src``, each read and checked in one
+    call: ``Fields(obj, path, src).string("ID")`` is ``expect_str(get(obj, "ID", path, src),
+    join(path, "ID"), src)``.
+
+    A missing field is an error naming ``path.key`` unless a ``default`` is given (a missing or null field
+    then reads as the default, checked like a given value); with ``optional=True`` a missing or null field
+    reads as None. The readers here know JSON types only; what a field means is the caller's business.
+    """
+
+    obj: dict
+    path: str
+    src: Source
+
+    @classmethod
+    def of(cls, value: Any, path: str, src: Source) -> Fields:
+        """The fields of ``value``, which must be a JSON object."""
+        return cls(expect_dict(value, path, src), path, src)
+
+    def at(self, key: str | int) -> str:
+        """The JSON path of a field (or of an item, for an int)."""
+        return join(self.path, key)
+
+    def fail(self, key: str, reason: str) -> NoReturn:
+        """Raise the source's error for the field ``key``."""
+        self.src.fail(self.at(key), reason)
+
+    def has(self, key: str) -> bool:
+        """True if the field is given and not null."""
+        return self.obj.get(key) is not None
+
+    def value(self, key: str, default: Any = _MISSING) -> Any:
+        """The field's raw value (see :func:`get`)."""
+        return get(self.obj, key, self.path, self.src, default)
+
+    def fields(self, key: str) -> Fields:
+        """The fields of a required object field."""
+        return Fields.of(self.value(key), self.at(key), self.src)
+
+    def array(self, key: str, default: Any = _MISSING, min_length: int = 0, optional: bool = False) -> list | None:
+        """An array field (see :func:`expect_list`)."""
+        if optional and not self.has(key):
+            return None
+        return expect_list(self.value(key, default), self.at(key), self.src, min_length=min_length)
+
+    def string(self, key: str, nonempty: bool = False, optional: bool = False) -> str | None:
+        """A string field (see :func:`expect_str`)."""
+        if optional and not self.has(key):
+            return None
+        return expect_str(self.value(key), self.at(key), self.src, nonempty=nonempty)
+
+    def strings(self, key: str, optional: bool = False) -> list[str] | None:
+        """An array-of-strings field (see :func:`expect_str_list`)."""
+        if optional and not self.has(key):
+            return None
+        return expect_str_list(self.value(key), self.at(key), self.src)
+
+    def number(self, key: str, default: Any = _MISSING, positive: bool = False) -> float:
+        """A finite number field as float (see :func:`expect_number`)."""
+        return expect_number(self.value(key, default), self.at(key), self.src, positive=positive)
+
+    def vector(self, key: str, default: Any = _MISSING, length: int | None = None) -> np.ndarray:
+        """An array-of-numbers field as a float array (see :func:`expect_vector`)."""
+        return expect_vector(self.value(key, default), self.at(key), self.src, length=length)
+
+    def pose(self, key: str) -> RigidTransform:
+        """A CoBRA pose field as a RigidTransform (see :func:`pose_from_json`)."""
+        return pose_from_json(self.value(key), self.src.file, self.at(key), self.src.error)
+
+
 # ---------------------------------------------------------------------------------------------- writing
 
 

@@ -2,7 +2,10 @@
 
 Units: lengths in m, angles in rad, times in s. Frames: ``W`` is the world frame; a pose ``X_AB`` is the
 pose of frame B in frame A (Drake's monogram notation), a :class:`pydrake.math.RigidTransform`. Raw 4x4
-lists exist only at the JSON boundary (:mod:`drake_bpo.jsonio`).
+lists exist only at the JSON boundary (:mod:`drake_bpo.jsonio`, whose readers this module calls; jsonio
+knows JSON types only). :class:`Tolerance` and the tolerated-pose reader live in :mod:`drake_bpo.tolerance`,
+:class:`Goal` and the registry of goal types (one parser per type) in :mod:`drake_bpo.goals`; their names
+are importable from here as well.
 
 A task file lies at ``<package_dir>/<header.ID>.json``; mesh paths inside it are relative to that
 package folder (for the BPO24 data: ``tasks/``) and must stay inside it.
@@ -10,7 +13,7 @@ package folder (for the BPO24 data: ``tasks/``) and must stay inside it.
 Loading checks everything the rest of drake_bpo relies on and raises :class:`~drake_bpo.errors.TaskError`
 naming the file and the field (e.g. ``goals[1].goalPose.nominal``). Valid input that drake_bpo cannot
 solve yet (e.g. an ``at`` goal) loads fine; :meth:`Task.require_supported` raises
-:class:`~drake_bpo.errors.UnsupportedError` for it.
+:class:`~drake_bpo.errors.UnsupportedError` for it (for goals, the goal registry says which types are solvable).
 """
 
 from __future__ import annotations
@@ -26,22 +29,25 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_bpo.errors import TaskError, UnsupportedError
+from drake_bpo.goals import (
+    GOAL_TYPES,
+    SUPPORTED_GOAL_TYPES,
+    Goal,
+    read_goal_type,
+    unsupported_reason,
+)
 from drake_bpo.jsonio import (
+    Fields,
     Source,
-    expect_dict,
-    expect_list,
     expect_number,
-    expect_str,
-    expect_str_list,
-    expect_vector,
-    get,
     join,
     parse_json_text,
-    pose_from_json,
     pose_to_json,
     read_json_file,
     write_json_atomic,
 )
+from drake_bpo.tolerance import PROJECTIONS, Tolerance, read_tolerated_pose
+from drake_bpo.tolerance import rotation_angle  # noqa: F401  (the old import path)
 
 __all__ = [
     "FORMAT_VERSION", "GOAL_TYPES", "SUPPORTED_GOAL_TYPES", "SHAPE_KINDS", "JOINT_PARTS", "PROJECTIONS",
@@ -51,10 +57,6 @@ __all__ = [
 
 #: The only task format version drake_bpo reads and writes.
 FORMAT_VERSION = "2022"
-#: Goal types the CoBRA task format defines; all of them load.
-GOAL_TYPES = ("at", "reach", "returnTo", "pause", "pick", "place", "follow", "leave", "cover")
-#: Goal types drake_bpo can solve.
-SUPPORTED_GOAL_TYPES = frozenset({"reach"})
 #: Obstacle geometry types the format defines.
 SHAPE_KINDS = ("box", "sphere", "cylinder", "mesh")
 #: Parts of a ``joint`` constraint: position, velocity, acceleration limits, static torque incl. gravity.
@@ -62,12 +64,6 @@ JOINT_PARTS = ("q", "dq", "ddq", "tau")
 #: Constraint types the format defines.
 CONSTRAINT_TYPES = ("joint", "collisionFree", "selfCollisionFree", "allGoalsFulfilled",
                     "allGoalsFulfilledInOrder", "basePlacement", "endEffector")
-#: Tolerance projections drake_bpo evaluates (see :class:`Tolerance`).
-PROJECTIONS = ("x", "y", "z", "r_cyl", "r_sph", "Theta_R")
-#: Projections the format defines beyond :data:`PROJECTIONS` (rejected with a "not supported" message).
-_FORMAT_ONLY_PROJECTIONS = ("theta", "phi", "phi_cyl", "phi_sph", "R", "P", "Y", "Alpha", "Beta",
-                            "Gamma", "N_x", "N_y", "N_z", "A", "B", "C", "D")
-_POSITION_AXES = ("x", "y", "z")
 _TOP_LEVEL_KEYS = ("header", "frames", "obstacles", "objects", "constraints", "goals")
 #: A base whose position may vary by at most this much per nominal axis [m] counts as fixed.
 FIXED_BASE_TOL = 1e-3
@@ -75,208 +71,7 @@ _DEFAULT_TIME_STEP = 0.01
 _DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 
-# ------------------------------------------------------------------------------------------ tolerances
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Rotation angle [rad, in [0, pi]] of a 3x3 rotation matrix, accurate near 0 and near pi."""
-    s = 0.5 * math.sqrt((R[2, 1] - R[1, 2]) ** 2 + (R[0, 2] - R[2, 0]) ** 2 + (R[1, 0] - R[0, 1]) ** 2)
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    return math.atan2(s, c)
-
-
-def _projection_problem(name: Any) -> str | None:
-    """Why a projection name cannot be used, or None."""
-    if not isinstance(name, str):
-        return f"expected a string, got {type(name).__name__}"
-    if name in PROJECTIONS:
-        return None
-    if name in _FORMAT_ONLY_PROJECTIONS:
-        return (f"tolerance projection {name!r} is not supported yet "
-                f"(supported: {', '.join(PROJECTIONS)})")
-    return f"unknown tolerance projection {name!r} (supported: {', '.join(PROJECTIONS)})"
-
-
-@dataclass(frozen=True, eq=False)
-class Tolerance:
-    """Allowed deviation of an actual frame A from a nominal frame N, as intervals on projections.
-
-    ``intervals[i] = (lower, upper)`` bounds the value of ``projection[i]``:
-
-    - ``'x'``, ``'y'``, ``'z'``: position of A relative to N, expressed in N's axes, ``p_NA`` [m];
-    - ``'r_cyl'``: ``hypot(p_NA.x, p_NA.y)`` [m]; ``'r_sph'``: ``|p_NA|`` [m];
-    - ``'Theta_R'``: rotation angle of ``R_NA = R_WNᵀ R_WA`` [rad, in [0, pi]].
-
-    Projections that are not listed are unconstrained (e.g. only ``x, y, z`` leaves the rotation free).
-    An empty projection (a CoBRA pose given without tolerance) means the nominal pose exactly.
-    """
-
-    projection: tuple[str, ...]
-    intervals: np.ndarray
-
-    def __post_init__(self) -> None:
-        proj = tuple(self.projection)
-        iv = np.array(self.intervals, dtype=float)
-        if iv.size == 0:
-            iv = iv.reshape(0, 2)
-        if iv.ndim != 2 or iv.shape[1] != 2 or iv.shape[0] != len(proj):
-            raise ValueError(f"Tolerance: intervals must have shape ({len(proj)}, 2), got {iv.shape}")
-        for name in proj:
-            problem = _projection_problem(name)
-            if problem:
-                raise ValueError(f"Tolerance: {problem}")
-        if len(set(proj)) != len(proj):
-            raise ValueError(f"Tolerance: repeated projection in {proj}")
-        if np.isnan(iv).any() or (iv[:, 0] > iv[:, 1]).any():
-            raise ValueError(f"Tolerance: intervals must be lower <= upper, got {iv.tolist()}")
-        iv.setflags(write=False)
-        object.__setattr__(self, "projection", proj)
-        object.__setattr__(self, "intervals", iv)
-
-    @classmethod
-    def exact(cls) -> Tolerance:
-        """The tolerance of a pose given without tolerance: the nominal pose exactly."""
-        return cls((), np.zeros((0, 2)))
-
-    @property
-    def is_exact(self) -> bool:
-        """True when no projection is listed (the nominal pose exactly)."""
-        return not self.projection
-
-    def interval(self, name: str) -> tuple[float, float] | None:
-        """``(lower, upper)`` of a projection, or None if it is not listed."""
-        if name not in self.projection:
-            return None
-        lo, hi = self.intervals[self.projection.index(name)]
-        return float(lo), float(hi)
-
-    def errors(self, X_nominal: RigidTransform, X_actual: RigidTransform) -> dict[str, float]:
-        """The value of every listed projection for the actual pose (m or rad; see the class doc)."""
-        X_NA = X_nominal.InvertAndCompose(X_actual)
-        p = X_NA.translation()
-        out: dict[str, float] = {}
-        for name in self.projection:
-            if name in _POSITION_AXES:
-                out[name] = float(p[_POSITION_AXES.index(name)])
-            elif name == "r_cyl":
-                out[name] = float(math.hypot(p[0], p[1]))
-            elif name == "r_sph":
-                out[name] = float(np.linalg.norm(p))
-            elif name == "Theta_R":
-                out[name] = rotation_angle(X_NA.rotation().matrix())
-        return out
-
-    def contains(self, X_nominal: RigidTransform, X_actual: RigidTransform, slack: float = 0.0) -> bool:
-        """True if every listed projection lies in its interval widened by ``slack`` (in its own unit).
-
-        For an exact tolerance: position distance <= slack [m] and rotation angle <= slack [rad].
-        """
-        if self.is_exact:
-            X_NA = X_nominal.InvertAndCompose(X_actual)
-            return bool(np.linalg.norm(X_NA.translation()) <= slack
-                        and rotation_angle(X_NA.rotation().matrix()) <= slack)
-        errs = self.errors(X_nominal, X_actual)
-        for (lo, hi), name in zip(self.intervals, self.projection):
-            if not (lo - slack <= errs[name] <= hi + slack):
-                return False
-        return True
-
-    def position_box(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(lower, upper)`` [m] of the ``x, y, z`` projections in the nominal frame, or None if none
-        is listed. Unlisted axes are ``-inf, inf``. Exact: zeros."""
-        if self.is_exact:
-            return np.zeros(3), np.zeros(3)
-        if not any(a in self.projection for a in _POSITION_AXES):
-            return None
-        lower = np.full(3, -np.inf)
-        upper = np.full(3, np.inf)
-        for k, axis in enumerate(_POSITION_AXES):
-            iv = self.interval(axis)
-            if iv is not None:
-                lower[k], upper[k] = iv
-        return lower, upper
-
-    def nominal_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounding box ``(lower, upper)`` [m] of all allowed positions ``p_NA`` in the nominal frame,
-        from ``x, y, z``, ``r_cyl`` and ``r_sph`` together (``±inf`` where unconstrained)."""
-        box = self.position_box()
-        lower, upper = (np.full(3, -np.inf), np.full(3, np.inf)) if box is None else box
-        lower, upper = lower.copy(), upper.copy()
-        radial = self.interval("r_sph")
-        if radial is not None:
-            lower, upper = np.maximum(lower, -radial[1]), np.minimum(upper, radial[1])
-        cyl = self.interval("r_cyl")
-        if cyl is not None:
-            lower[:2], upper[:2] = np.maximum(lower[:2], -cyl[1]), np.minimum(upper[:2], cyl[1])
-        return lower, upper
-
-    def max_angle(self) -> float | None:
-        """Upper bound of ``Theta_R`` [rad]; 0 for an exact tolerance; None if rotation is free."""
-        if self.is_exact:
-            return 0.0
-        iv = self.interval("Theta_R")
-        return None if iv is None else iv[1]
-
-    def max_distance(self) -> float:
-        """An upper bound on ``|p_NA|`` [m] (inf if the position is unbounded); 0 for exact.
-
-        The smallest of: the farthest corner of the ``x, y, z`` box, the ``r_sph`` upper bound, and
-        ``hypot(r_cyl upper, farthest z)``.
-        """
-        if self.is_exact:
-            return 0.0
-        bounds = [math.inf]
-        box = self.position_box()
-        far = None
-        if box is not None:
-            far = np.maximum(np.abs(box[0]), np.abs(box[1]))
-            bounds.append(float(np.linalg.norm(far)))
-        radial = self.interval("r_sph")
-        if radial is not None:
-            bounds.append(radial[1])
-        cyl = self.interval("r_cyl")
-        if cyl is not None and far is not None:
-            bounds.append(float(math.hypot(cyl[1], far[2])))
-        return min(bounds)
-
-    def to_json(self) -> dict[str, list]:
-        """``{"toleranceProjection": [...], "tolerance": [[lower, upper], ...]}``; ``{}`` if exact."""
-        if self.is_exact:
-            return {}
-        return {"toleranceProjection": list(self.projection), "tolerance": self.intervals.tolist()}
-
-
 # --------------------------------------------------------------------------------------- the model
-
-
-@dataclass(frozen=True, eq=False)
-class Goal:
-    """One goal of a task.
-
-    Attributes:
-        id: the goal's ``ID`` (unique in the task; the key of a solution's ``goal2time``).
-        type: a CoBRA goal type (:data:`GOAL_TYPES`); drake_bpo solves ``reach`` (:data:`SUPPORTED_GOAL_TYPES`).
-        X_WG: nominal end-effector (TCP) pose G in the world frame W; None for goal types without a
-            ``goalPose`` (``pause``, ``returnTo``, ``pick``, ...). Always set for ``reach`` and ``at``.
-        tolerance: allowed deviation of the TCP from ``X_WG`` (None exactly when ``X_WG`` is None).
-        duration: stand-still time [s] (``pause``, ``leave``), else None.
-        constraints: goal-local constraints, as raw JSON (drake_bpo does not interpret them).
-        raw: the goal's JSON object as read (kept for writing back fields the model does not hold).
-    """
-
-    id: str
-    type: str
-    X_WG: RigidTransform | None
-    tolerance: Tolerance | None
-    duration: float | None = None
-    constraints: tuple[Any, ...] = ()
-    raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
-
-    def contains(self, X_WE: RigidTransform, slack: float = 0.0) -> bool:
-        """True if the end-effector pose ``X_WE`` fulfils the goal pose within tolerance (+ slack)."""
-        if self.X_WG is None or self.tolerance is None:
-            raise UnsupportedError(f"goal {self.id!r} of type {self.type!r} has no goal pose")
-        return self.tolerance.contains(self.X_WG, X_WE, slack)
 
 
 @dataclass(frozen=True, eq=False)
@@ -456,8 +251,9 @@ class Task:
         if not self.goals:
             out.append(f"{where}: goals: the task has no goals")
         for i, g in enumerate(self.goals):
-            if g.type not in SUPPORTED_GOAL_TYPES:
-                out.append(f"{where}: goals[{i}]: goal type {g.type!r} is not supported yet")
+            reason = unsupported_reason(g.type)
+            if reason:
+                out.append(f"{where}: goals[{i}]: {reason}")
             if any(c for c in g.constraints):
                 out.append(f"{where}: goals[{i}].constraints: goal-local constraints are not supported yet")
         for i, c in enumerate(self.raw.get("constraints") or []):
@@ -472,8 +268,8 @@ class Task:
 
     def require_supported(self) -> None:
         """Raise :class:`UnsupportedError` (first problem of :meth:`unsupported`) unless drake_bpo
-        can solve this task: only ``reach`` goals, no goal-local or end-effector constraints, a
-        bounded base box."""
+        can solve this task: only goals of a type the registry marks supported (``reach``, see
+        :mod:`drake_bpo.goals`), no goal-local or end-effector constraints, a bounded base box."""
         problems = self.unsupported()
         if problems:
             raise UnsupportedError(problems[0])
@@ -573,7 +369,11 @@ def _derive_package_dir(path: Path, task_id: str) -> Path:
 
 
 class _Parser:
-    """Turns one task's parsed JSON into the model; every failure is a TaskError with a field path."""
+    """Turns one task's parsed JSON into the model; every failure is a TaskError with a field path.
+
+    The JSON walk is :class:`~drake_bpo.jsonio.Fields` (one call reads and checks a field); goals are read
+    by their type's parser from the registry (:mod:`drake_bpo.goals`).
+    """
 
     def __init__(self, src: Source, path: Path, package_dir: Path | None):
         self.src = src
@@ -586,12 +386,11 @@ class _Parser:
     # -- top level
 
     def task(self, data: Any) -> Task:
-        src = self.src
-        root = expect_dict(data, "", src)
-        for key in root:
+        root = Fields.of(data, "", self.src)
+        for key in root.obj:
             if key not in _TOP_LEVEL_KEYS:
                 self.fail(str(key), f"unknown top-level field (the format defines {', '.join(_TOP_LEVEL_KEYS)})")
-        header = expect_dict(get(root, "header", "", src), "header", src)
+        header = root.fields("header")
         version, task_id, time_step, gravity = self.header(header)
         pkg = self.package_dir if self.package_dir is not None else _derive_package_dir(self.path, task_id)
         try:
@@ -600,133 +399,59 @@ class _Parser:
             self.fail("", f"cannot resolve the package folder {pkg}: {exc}")
         self.package_dir = pkg
 
-        frames = root.get("frames")
-        if frames is not None and not isinstance(frames, (dict, list)):
-            expect_dict(frames, "frames", src)
-        objects = root.get("objects")
-        if objects is not None:
-            expect_list(objects, "objects", src)
+        if root.has("frames") and not isinstance(root.obj["frames"], (dict, list)):
+            root.fields("frames")  # an object or an array: fails as "expected an object"
+        root.array("objects", optional=True)
 
-        goals = self.goals(expect_list(get(root, "goals", "", src), "goals", src, min_length=1))
-        obstacles = self.obstacles(expect_list(get(root, "obstacles", "", src, default=[]), "obstacles", src))
-        cons = self.constraints(expect_list(get(root, "constraints", "", src, default=[]), "constraints", src),
-                                goals)
+        goals = self.goals(root.array("goals", min_length=1))
+        obstacles = self.obstacles(root.array("obstacles", default=[]))
+        cons = self.constraints(root.array("constraints", default=[]), goals)
         try:
             path = self.path.resolve() if self.path.name not in ("<string>", "<dict>") else self.path
         except (OSError, RuntimeError):
             path = self.path
         return Task(id=task_id, path=path, package_dir=pkg, version=version, time_step=time_step,
-                    gravity=gravity, goals=goals, obstacles=obstacles, header=dict(header), raw=root,
+                    gravity=gravity, goals=goals, obstacles=obstacles, header=dict(header.obj), raw=root.obj,
                     **cons)
 
-    def header(self, h: dict) -> tuple[str, str, float, np.ndarray]:
-        src = self.src
-        version = get(h, "version", "header", src)
+    def header(self, h: Fields) -> tuple[str, str, float, np.ndarray]:
+        version = h.value("version")
         if not isinstance(version, str) or version != FORMAT_VERSION:
-            self.fail("header.version", f"unsupported format version {version!r} "
-                                        f"(drake_bpo reads version {FORMAT_VERSION!r} only)")
-        task_id = expect_str(get(h, "ID", "header", src), "header.ID", src, nonempty=True)
-        time_step = expect_number(get(h, "timeStepSize", "header", src, default=_DEFAULT_TIME_STEP),
-                                  "header.timeStepSize", src, positive=True)
-        gravity = expect_vector(get(h, "gravity", "header", src, default=list(_DEFAULT_GRAVITY)),
-                                "header.gravity", src, length=3)
+            h.fail("version", f"unsupported format version {version!r} "
+                              f"(drake_bpo reads version {FORMAT_VERSION!r} only)")
+        task_id = h.string("ID", nonempty=True)
+        time_step = h.number("timeStepSize", default=_DEFAULT_TIME_STEP, positive=True)
+        gravity = h.vector("gravity", default=list(_DEFAULT_GRAVITY), length=3)
         gravity.setflags(write=False)
         for key in ("taskName", "date"):
-            if h.get(key) is not None:
-                expect_str(h[key], join("header", key), src)
+            h.string(key, optional=True)
         for key in ("author", "affiliation", "email", "tags"):
-            if h.get(key) is not None:
-                expect_str_list(h[key], join("header", key), src)
+            h.strings(key, optional=True)
         return version, task_id, time_step, gravity
-
-    # -- poses with tolerance
-
-    def tolerated_pose(self, value: Any, path: str) -> tuple[RigidTransform, Tolerance]:
-        src = self.src
-        d = expect_dict(value, path, src)
-        X = pose_from_json(get(d, "nominal", path, src), src.file, join(path, "nominal"), TaskError)
-        parent = d.get("nominalParent")
-        if parent is not None and parent != "world":
-            self.fail(join(path, "nominalParent"), f"nominal parent frame {parent!r} is not supported "
-                                                   "(only 'world')")
-        has_proj, has_tol = d.get("toleranceProjection") is not None, d.get("tolerance") is not None
-        if not has_proj and not has_tol:
-            return X, Tolerance.exact()
-        if not has_tol:
-            self.fail(join(path, "tolerance"), "required field is missing (toleranceProjection is given)")
-        if not has_proj:
-            self.fail(join(path, "toleranceProjection"), "required field is missing (tolerance is given)")
-        proj_path, tol_path = join(path, "toleranceProjection"), join(path, "tolerance")
-        proj = expect_list(d["toleranceProjection"], proj_path, src)
-        tol = expect_list(d["tolerance"], tol_path, src)
-        for i, name in enumerate(proj):
-            problem = _projection_problem(name)
-            if problem:
-                self.fail(join(proj_path, i), problem)
-            if name in proj[:i]:
-                self.fail(join(proj_path, i), f"projection {name!r} is listed twice")
-        if len(tol) != len(proj):
-            self.fail(tol_path, f"has {len(tol)} interval(s) but toleranceProjection has {len(proj)} name(s); "
-                                "the lengths must match")
-        intervals = np.zeros((len(tol), 2))
-        for i, item in enumerate(tol):
-            lo, hi = expect_vector(item, join(tol_path, i), src, length=2)
-            if lo > hi:
-                self.fail(join(tol_path, i), f"inverted interval: lower bound {lo:g} > upper bound {hi:g}")
-            intervals[i] = lo, hi
-        for key in ("toleranceFrame", "frame"):
-            if d.get(key) is None:
-                continue
-            frames = expect_str_list(d[key], join(path, key), src)
-            if len(frames) != len(proj):
-                self.fail(join(path, key), f"has {len(frames)} item(s) but toleranceProjection has {len(proj)}")
-            for i, f in enumerate(frames):
-                if f != "nominal":
-                    self.fail(join(join(path, key), i), f"tolerance frame {f!r} is not supported (only 'nominal')")
-        return X, Tolerance(tuple(proj), intervals)
 
     # -- goals
 
     def goals(self, items: list) -> tuple[Goal, ...]:
-        src = self.src
+        """What every goal has (ID, type, returnToGoal, goal-local constraints); the rest is read by the
+        parser of the goal's type (:func:`drake_bpo.goals.read_goal_type`)."""
         goals: list[Goal] = []
         seen: dict[str, int] = {}
         for i, item in enumerate(items):
-            gp = join("goals", i)
-            g = expect_dict(item, gp, src)
-            gid = expect_str(get(g, "ID", gp, src), join(gp, "ID"), src, nonempty=True)
+            g = Fields.of(item, join("goals", i), self.src)
+            gid = g.string("ID", nonempty=True)
             if gid in seen:
-                self.fail(join(gp, "ID"), f"goal ID {gid!r} is used twice (also goals[{seen[gid]}])")
+                g.fail("ID", f"goal ID {gid!r} is used twice (also goals[{seen[gid]}])")
             seen[gid] = i
-            gtype = expect_str(get(g, "type", gp, src), join(gp, "type"), src)
-            if gtype not in GOAL_TYPES:
-                self.fail(join(gp, "type"), f"unknown goal type {gtype!r} (the format defines "
-                                            f"{', '.join(GOAL_TYPES)})")
-            X = tol = None
-            if gtype in ("at", "reach", "place") or g.get("goalPose") is not None:
-                X, tol = self.tolerated_pose(get(g, "goalPose", gp, src), join(gp, "goalPose"))
-            duration = None
-            if gtype in ("pause", "leave") or g.get("duration") is not None:
-                duration = expect_number(get(g, "duration", gp, src), join(gp, "duration"), src, positive=True)
-            if gtype in ("pick", "place"):
-                expect_str(get(g, "objectID", gp, src), join(gp, "objectID"), src, nonempty=True)
-            if gtype == "follow":
-                traj = expect_dict(get(g, "trajectory", gp, src), join(gp, "trajectory"), src)
-                expect_list(get(traj, "pose", join(gp, "trajectory"), src), join(gp, "trajectory.pose"), src)
-            if gtype == "leave":
-                expect_list(get(g, "occupiedSpace", gp, src), join(gp, "occupiedSpace"), src, min_length=1)
-            if gtype == "cover":
-                get(g, "volume", gp, src)
-                get(g, "tool", gp, src)
-            if g.get("returnToGoal") is not None:
-                expect_str(g["returnToGoal"], join(gp, "returnToGoal"), src)
-            local = expect_list(get(g, "constraints", gp, src, default=[]), join(gp, "constraints"), src)
+            goal_type = read_goal_type(g)
+            X, tol, duration = goal_type.parse(g)
+            g.string("returnToGoal", optional=True)
+            local = g.array("constraints", default=[])
             for j, c in enumerate(local):
-                self.constraint_type(c, join(join(gp, "constraints"), j))
-            goals.append(Goal(id=gid, type=gtype, X_WG=X, tolerance=tol, duration=duration,
-                              constraints=tuple(local), raw=g))
-        for i, g in enumerate(goals):
-            ref = g.raw.get("returnToGoal")
+                self.constraint_type(c, join(g.at("constraints"), j))
+            goals.append(Goal(id=gid, type=goal_type.name, X_WG=X, tolerance=tol, duration=duration,
+                              constraints=tuple(local), raw=g.obj))
+        for i, goal in enumerate(goals):
+            ref = goal.raw.get("returnToGoal")
             if ref is not None and ref not in seen:
                 self.fail(join(join("goals", i), "returnToGoal"), f"refers to goal {ref!r}, which does not exist")
         return tuple(goals)
@@ -734,40 +459,31 @@ class _Parser:
     # -- obstacles
 
     def obstacles(self, items: list) -> tuple[Obstacle, ...]:
-        src = self.src
         out: list[Obstacle] = []
         seen: dict[str, int] = {}
         for i, item in enumerate(items):
-            op = join("obstacles", i)
-            o = expect_dict(item, op, src)
-            oid = expect_str(get(o, "ID", op, src), join(op, "ID"), src, nonempty=True)
+            o = Fields.of(item, join("obstacles", i), self.src)
+            oid = o.string("ID", nonempty=True)
             if oid in seen:
-                self.fail(join(op, "ID"), f"obstacle ID {oid!r} is used twice (also obstacles[{seen[oid]}])")
+                o.fail("ID", f"obstacle ID {oid!r} is used twice (also obstacles[{seen[oid]}])")
             seen[oid] = i
-            name = o.get("name")
-            if name is not None:
-                expect_str(name, join(op, "name"), src)
-            if o.get("visual") is not None:
-                expect_list(o["visual"], join(op, "visual"), src)
-            collision = expect_list(get(o, "collision", op, src), join(op, "collision"), src, min_length=1)
-            shapes = tuple(self.shape(c, join(join(op, "collision"), j)) for j, c in enumerate(collision))
-            out.append(Obstacle(id=oid, name=name, shapes=shapes, raw=o))
+            name = o.string("name", optional=True)
+            o.array("visual", optional=True)
+            collision = o.array("collision", min_length=1)
+            shapes = tuple(self.shape(c, join(o.at("collision"), j)) for j, c in enumerate(collision))
+            out.append(Obstacle(id=oid, name=name, shapes=shapes, raw=o.obj))
         return tuple(out)
 
     def shape(self, value: Any, path: str) -> Shape:
-        src = self.src
-        d = expect_dict(value, path, src)
-        kind = expect_str(get(d, "type", path, src), join(path, "type"), src)
+        d = Fields.of(value, path, self.src)
+        kind = d.string("type")
         if kind not in SHAPE_KINDS:
-            self.fail(join(path, "type"), f"unknown obstacle type {kind!r} (the format defines "
-                                          f"{', '.join(SHAPE_KINDS)})")
-        X = (pose_from_json(d["pose"], src.file, join(path, "pose"), TaskError)
-             if d.get("pose") is not None else RigidTransform())
-        pp = join(path, "parameters")
-        params = expect_dict(get(d, "parameters", path, src), pp, src)
+            d.fail("type", f"unknown obstacle type {kind!r} (the format defines {', '.join(SHAPE_KINDS)})")
+        X = d.pose("pose") if d.has("pose") else RigidTransform()
+        params = d.fields("parameters")
 
         def size(key: str) -> float:
-            return expect_number(get(params, key, pp, src), join(pp, key), src, positive=True)
+            return params.number(key, positive=True)
 
         if kind == "box":
             return Shape(kind, X, box=(size("x"), size("y"), size("z")))
@@ -775,21 +491,21 @@ class _Parser:
             return Shape(kind, X, radius=size("r"))
         if kind == "cylinder":
             return Shape(kind, X, radius=size("r"), length=size("z"))
-        scale_value = get(params, "scale", pp, src, default=1.0)
+        scale_value = params.value("scale", default=1.0)
         if isinstance(scale_value, list):
-            scale = tuple(float(v) for v in expect_vector(scale_value, join(pp, "scale"), src, length=3))
+            scale = tuple(float(v) for v in params.vector("scale", length=3))
             for k, v in enumerate(scale):
                 if not v > 0:
-                    self.fail(join(join(pp, "scale"), k), f"must be positive, got {v:g}")
+                    self.fail(join(params.at("scale"), k), f"must be positive, got {v:g}")
         else:
-            s = expect_number(scale_value, join(pp, "scale"), src, positive=True)
+            s = expect_number(scale_value, params.at("scale"), self.src, positive=True)
             scale = (s, s, s)
-        mesh = self.mesh_file(get(params, "file", pp, src), join(pp, "file"))
+        mesh = self.mesh_file(params.string("file", nonempty=True), params.at("file"))
         return Shape(kind, X, mesh_file=mesh, scale=scale)  # type: ignore[arg-type]
 
-    def mesh_file(self, value: Any, path: str) -> Path:
-        """Resolve a mesh path against the package folder; it must exist and lie inside it."""
-        rel = expect_str(value, path, self.src, nonempty=True)
+    def mesh_file(self, rel: str, path: str) -> Path:
+        """Resolve a mesh path (the string at ``path``) against the package folder; it must exist and lie
+        inside it."""
         root = self.package_dir
         assert root is not None
         if PurePosixPath(rel).is_absolute() or PureWindowsPath(rel).is_absolute() or PureWindowsPath(rel).drive:
@@ -811,17 +527,15 @@ class _Parser:
         """Check a constraint entry's shape; returns its type (None for the empty constraint)."""
         if value is None:
             return None
-        d = expect_dict(value, path, self.src)
-        if not d:
+        d = Fields.of(value, path, self.src)
+        if not d.obj:
             return None
-        ctype = expect_str(get(d, "type", path, self.src), join(path, "type"), self.src)
+        ctype = d.string("type")
         if ctype not in CONSTRAINT_TYPES:
-            self.fail(join(path, "type"), f"unknown constraint type {ctype!r} (the format defines "
-                                          f"{', '.join(CONSTRAINT_TYPES)})")
+            d.fail("type", f"unknown constraint type {ctype!r} (the format defines {', '.join(CONSTRAINT_TYPES)})")
         return ctype
 
     def constraints(self, items: list, goals: tuple[Goal, ...]) -> dict[str, Any]:
-        src = self.src
         joint: set[str] = set()
         collision = self_collision = all_goals = False
         order: tuple[str, ...] | None = None
@@ -830,13 +544,11 @@ class _Parser:
         for i, c in enumerate(items):
             cp = join("constraints", i)
             ctype = self.constraint_type(c, cp)
+            if ctype is None:
+                continue
+            f = Fields(c, cp, self.src)
             if ctype == "joint":
-                parts = expect_str_list(get(c, "parts", cp, src), join(cp, "parts"), src)
-                for j, part in enumerate(parts):
-                    if part not in JOINT_PARTS:
-                        self.fail(join(join(cp, "parts"), j), f"unknown joint constraint part {part!r} "
-                                                              f"(the format defines {', '.join(JOINT_PARTS)})")
-                joint.update(parts)
+                joint.update(self.joint_parts(f))
             elif ctype == "collisionFree":
                 collision = True
             elif ctype == "selfCollisionFree":
@@ -846,23 +558,35 @@ class _Parser:
             elif ctype == "allGoalsFulfilledInOrder":
                 if order is not None:
                     self.fail(cp, "more than one allGoalsFulfilledInOrder constraint")
-                op = join(cp, "order")
-                ids = expect_str_list(get(c, "order", cp, src), op, src)
-                for j, gid in enumerate(ids):
-                    if gid not in goal_ids:
-                        self.fail(join(op, j), f"refers to goal {gid!r}, which does not exist")
-                    if gid in ids[:j]:
-                        self.fail(join(op, j), f"goal {gid!r} is listed twice")
-                order = tuple(ids)
+                order = self.goal_order(f, goal_ids)
                 all_goals = True
             elif ctype == "basePlacement":
                 if base is not None:
                     self.fail(cp, "more than one basePlacement constraint")
-                X, tol = self.tolerated_pose(get(c, "pose", cp, src), join(cp, "pose"))
+                X, tol = read_tolerated_pose(f.fields("pose"))
                 base = BasePlacement(X, tol.projection, tol.intervals)
         return dict(base=base or BasePlacement.unconstrained(), joint_limits=frozenset(joint),
                     collision_free=collision, self_collision_free=self_collision, all_goals=all_goals,
                     goal_order=order)
+
+    def joint_parts(self, c: Fields) -> list[str]:
+        """The ``parts`` of a ``joint`` constraint (each one of :data:`JOINT_PARTS`)."""
+        parts = c.strings("parts")
+        for j, part in enumerate(parts):
+            if part not in JOINT_PARTS:
+                self.fail(join(c.at("parts"), j), f"unknown joint constraint part {part!r} "
+                                                  f"(the format defines {', '.join(JOINT_PARTS)})")
+        return parts
+
+    def goal_order(self, c: Fields, goal_ids: set[str]) -> tuple[str, ...]:
+        """The ``order`` of an ``allGoalsFulfilledInOrder`` constraint: existing goal IDs, each once."""
+        ids = c.strings("order")
+        for j, gid in enumerate(ids):
+            if gid not in goal_ids:
+                self.fail(join(c.at("order"), j), f"refers to goal {gid!r}, which does not exist")
+            if gid in ids[:j]:
+                self.fail(join(c.at("order"), j), f"goal {gid!r} is listed twice")
+        return tuple(ids)
 
 
 # ------------------------------------------------------------------------------------------- writing

@@ -13,8 +13,18 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_bpo.errors import TaskError, UnsupportedError
+from drake_bpo.goals import (
+    GoalFields,
+    goal_type,
+    goal_type_names,
+    register,
+    supported_goal_types,
+    unsupported_reason,
+)
 from drake_bpo.jsonio import pose_from_json, pose_to_json
 from drake_bpo.task import (
+    GOAL_TYPES,
+    SUPPORTED_GOAL_TYPES,
     BasePlacement,
     Goal,
     Task,
@@ -38,6 +48,9 @@ LIU_QUASER = TASKS / "Liu2020/Case2b/variable_base_xyz_any_rot/Schunk_QUASER_MV2
 EDGE = TASKS / "base_opt/edge_case/mystic_field_hard_0.json"
 
 pytestmark = pytest.mark.skipif(not SIMPLE_0.is_file(), reason="BPO24 reference data not found")
+
+
+IDENTITY = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
 
 
 def raw(path: Path) -> dict[str, Any]:
@@ -176,6 +189,65 @@ def test_other_known_goal_types_load(tmp_path: Path):
     assert task.goals[4].type == "returnTo"
     with pytest.raises(UnsupportedError, match=r"goals\[3\]: goal type 'pause' is not supported yet"):
         task.require_supported()
+
+
+def test_the_goal_registry_holds_the_format_types():
+    assert goal_type_names() == GOAL_TYPES == ("at", "reach", "returnTo", "pause", "pick", "place", "follow",
+                                               "leave", "cover")
+    assert supported_goal_types() == SUPPORTED_GOAL_TYPES == frozenset({"reach"})
+    assert [goal_type(n).name for n in GOAL_TYPES] == list(GOAL_TYPES)
+    assert [c[0] for c in GOAL_TYPE_CASES] == list(GOAL_TYPES)  # the case table below covers every type
+    assert unsupported_reason("reach") is None
+    assert unsupported_reason("follow") == "goal type 'follow' is not supported yet"
+    with pytest.raises(KeyError):
+        goal_type("teleport")
+    with pytest.raises(ValueError, match="registered twice"):
+        register("reach")(lambda g: GoalFields(None, None, None))
+    assert goal_type("reach").supported  # the failed registration left the registry as it was
+
+
+# A goal of each type with only ID and type: the first required field it misses (None: it loads), then the
+# fields that make it complete.
+_POSE = {"nominal": IDENTITY, "toleranceProjection": ["r_sph"], "tolerance": [[0.0, 0.01]]}
+GOAL_TYPE_CASES = [
+    ("at", "goalPose", {"goalPose": _POSE}),
+    ("reach", "goalPose", {"goalPose": _POSE}),
+    ("returnTo", None, {"returnToGoal": "goal-0"}),
+    ("pause", "duration", {"duration": 1.5}),
+    ("pick", "objectID", {"objectID": "part"}),
+    ("place", "goalPose", {"goalPose": _POSE, "objectID": "part"}),
+    ("follow", "trajectory", {"trajectory": {"pose": []}}),
+    ("leave", "duration", {"duration": 2.0, "occupiedSpace": [{}]}),
+    ("cover", "volume", {"volume": {}, "tool": "brush"}),
+]
+
+
+@pytest.mark.parametrize("gtype,missing,complete", GOAL_TYPE_CASES, ids=[c[0] for c in GOAL_TYPE_CASES])
+def test_each_goal_type_reads_its_fields(tmp_path: Path, gtype: str, missing: str | None,
+                                         complete: dict[str, Any]):
+    bare = {"ID": "new", "type": gtype}
+    if missing is None:
+        assert task_from_dict({**raw(SIMPLE_0), "goals": raw(SIMPLE_0)["goals"] + [bare]}, tmp_path / "t.json")
+    else:
+        _expect_error(_variant(tmp_path, lambda d: d["goals"].append(bare)), f"goals[3].{missing}",
+                      "required field is missing")
+    task = load_task(_variant(tmp_path, lambda d: d["goals"].append({**bare, **complete}), name="full.json"))
+    goal = task.goal("new")
+    assert goal.type == gtype
+    assert (goal.X_WG is not None) == ("goalPose" in complete)
+    assert goal.duration == complete.get("duration")
+    assert task_to_dict(task)["goals"][3] == {**bare, **complete}
+    if gtype == "reach":
+        task.require_supported()
+    else:
+        with pytest.raises(UnsupportedError, match=rf"goals\[3\]: goal type '{gtype}' is not supported yet"):
+            task.require_supported()
+
+
+def test_leave_needs_an_occupied_space(tmp_path: Path):
+    path = _variant(tmp_path, lambda d: d["goals"].append({"ID": "l", "type": "leave", "duration": 1.0,
+                                                            "occupiedSpace": []}))
+    _expect_error(path, "goals[3].occupiedSpace", "expected at least 1 item(s), got 0")
 
 
 def test_a_goal_with_position_tolerance_only():
@@ -445,7 +517,6 @@ def del_path(data: Any, keys: tuple) -> None:
     del data[keys[-1]]
 
 
-IDENTITY = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
 NON_ORTHONORMAL = [[1, 0.01, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
 REFLECTION = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]]
 BAD_LAST_ROW = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]
