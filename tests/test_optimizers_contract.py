@@ -673,11 +673,11 @@ def test_defaults_come_from_the_schema_and_pass_it():
         assert check_params(name, cls.schema, {}) == cls.defaults
 
 
-def test_readme_hyperparameter_table_is_the_schemas():
+def test_docs_hyperparameter_table_is_the_schemas():
     from pathlib import Path
 
     from drake_bpo.optimizers.schema import markdown_table
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    page = (Path(__file__).resolve().parents[1] / "docs" / "how_it_works.md").read_text()
     table = markdown_table(optimizer_class(n) for n in NAMES)
-    assert table in readme, "README's hyperparameter table differs from the schemas: paste markdown_table()'s output"
+    assert table in page, "docs/how_it_works.md's hyperparameter table differs from the schemas: paste markdown_table()'s output"
