@@ -126,12 +126,21 @@ def _robot(values: pd.Series) -> str:
     return ", ".join("the bundled modular robot (modrob-gen2-like)" if n == "" else f"`{n}`" for n in names)
 
 
+def _codes(frame: pd.DataFrame) -> list[str]:
+    """The code versions the runs recorded."""
+    return sorted({str(c) for c in frame["code"]})
+
+
+def _dates(frame: pd.DataFrame) -> str:
+    """The day the runs finished, or the first and last."""
+    days = sorted({str(f)[:10] for f in frame["finished"] if str(f)})
+    return days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}" if days else "not recorded"
+
+
 def _provenance(frame: pd.DataFrame, made_by: str, source: str) -> str:
     """The line under a figure's title: code version, robot, date and the command that made the runs."""
-    codes = ", ".join(f"`{c}`" if c != "not recorded" else c for c in sorted({str(c) for c in frame["code"]}))
-    days = sorted({str(f)[:10] for f in frame["finished"] if str(f)})
-    date = days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}" if days else "not recorded"
-    return (f"Code {codes}; robot: {_robot(frame['robot'])}; runs finished {date}; from `{source}`, "
+    codes = ", ".join(f"`{c}`" if c != "not recorded" else c for c in _codes(frame))
+    return (f"Code {codes}; robot: {_robot(frame['robot'])}; runs finished {_dates(frame)}; from `{source}`, "
             f"made by {made_by}.")
 
 
@@ -183,7 +192,11 @@ def polish_figure(lines: list[str], data: Path, figures: Path) -> None:
               "the run's best cycle time over the best known, minus 1.", ""]
     lines += _table(pd.DataFrame(rows)) + [""]
     figures.mkdir(parents=True, exist_ok=True)
-    _polish_plot(gaps.dropna(), figures / "polish_gaps.png")
+    robots = "the bundled modular robot" if set(runs["robot"].astype(str)) == {""} else "robot " + _robot(runs["robot"])
+    shares = " against ".join(f"{s:g}" for s in sorted(set(runs["polish"]), reverse=True))
+    budgets = ", ".join(f"{b:g}" for b in sorted(set(runs["budget_s"])))
+    caption = f"polish share {shares}, {budgets} s CPU\ncode {', '.join(_codes(runs))}; {robots}; {_dates(runs)}"
+    _polish_plot(gaps.dropna(), caption, figures / "polish_gaps.png")
     lines += ["![Gap to the best known of each pair: plain run (x) against polished run (y)](figures/polish_gaps.png)",
               ""]
 
@@ -193,8 +206,9 @@ def _pct(value: float) -> str:
     return "n/a" if pd.isna(value) else f"{value:.1f}"
 
 
-def _polish_plot(gaps: pd.DataFrame, path: Path) -> None:
-    """Scatter of each pair's gap to the best known, plain (x) against polished (y) [%], one colour per optimizer."""
+def _polish_plot(gaps: pd.DataFrame, caption: str, path: Path) -> None:
+    """Scatter of each pair's gap to the best known, plain (x) against polished (y) [%], one colour per optimizer,
+    titled with ``caption`` (code version, robot, date)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -210,6 +224,7 @@ def _polish_plot(gaps: pd.DataFrame, path: Path) -> None:
     ax.set_xlabel("gap to the best known, plain run [%]")
     ax.set_ylabel("gap to the best known, polished run [%]")
     ax.legend()
+    ax.set_title(caption, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, metadata={"Software": None})
     plt.close(fig)
