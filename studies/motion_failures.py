@@ -53,20 +53,21 @@ def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:
 
 
 class Trace:
-    """Records what one evaluation's motion stage tried, by wrapping the planner's repair methods on
-    the instance (the planner itself is unchanged) and keeping the EdgeBook it builds."""
+    """Records what one evaluation's motion stage tried, by wrapping the repair functions of
+    ``drake_bpo.motion.repairs`` while it runs, and keeping the EdgeBook the planner builds."""
 
     def __init__(self, planner):
-        import drake_bpo.motion as motion
+        import drake_bpo.motion.planner as motion
+        import drake_bpo.motion.repairs as repairs
 
-        self.planner, self.motion = planner, motion
+        self.planner, self.motion, self.repairs = planner, motion, repairs
         self.events: list[tuple] = []
         self.books: list = []
         self._saved = {}
 
     def __enter__(self):
-        p, ev, books = self.planner, self.events, self.books
-        names = ("via_path", "find_via", "find_two_vias", "optimize")
+        p, ev, books = self.repairs, self.events, self.books
+        names = ("via_path", "find_via", "find_two_vias", "kto_path")
         self._saved = {n: getattr(p, n) for n in names}
 
         def wrap(name, f):
@@ -74,7 +75,7 @@ class Trace:
                 t0 = time.process_time()
                 out = f(*args, **kw)
                 kind = name
-                if name == "optimize":  # from the straight line (a repair) or smoothing a via path
+                if name == "kto_path":  # from the straight line (a repair) or smoothing a via path
                     kind = "kto" if kw.get("max_duration") is None else "smooth"
                 ev.append((kind, out is not None, time.process_time() - t0))
                 return out
@@ -94,8 +95,8 @@ class Trace:
         return self
 
     def __exit__(self, *exc):
-        for n in self._saved:
-            delattr(self.planner, n)  # back to the class's methods
+        for n, f in self._saved.items():
+            setattr(self.repairs, n, f)  # back to the module's functions
         self.motion.EdgeBook = self._book_class
         return False
 

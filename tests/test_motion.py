@@ -11,8 +11,9 @@ import pytest
 from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
 from drake_bpo.generate import example_task_path
-from drake_bpo.motion import (Edge, MotionPlanner, Piece, StraightSearch, TourGraph, ViaSearch, _reverse_piece,
-                              best_cycle, cyclic_orders, held_karp_order)
+from drake_bpo.motion import (STRATEGIES, Edge, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
+                              ViaSearch, best_cycle, cyclic_orders, default_strategies, held_karp_order, retract,
+                              retracts, reverse_piece)
 from drake_bpo.robot import robot_spec
 from drake_bpo.solver import TaskSolver, pose_rng
 from drake_bpo.task import load_task
@@ -53,16 +54,16 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
 
 def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example):
     task, solver = example
-    scene, planner = solver.scene, solver.motion
+    scene = solver.scene
     X_WB, sols = feasible_ik(solver, np.random.default_rng(1))
     q = sols[0][0]
     X_WT = scene.tcp_pose(X_WB, q)
     offset = -0.1 * X_WT.rotation().matrix()[:, 2]  # 10 cm back along the tool axis
-    r = planner.retract(scene.at(X_WB), q, offset)
+    r = retract(scene.at(X_WB), q, offset)
     X_WR = scene.tcp_pose(X_WB, r)
     assert np.linalg.norm(X_WR.translation() - (X_WT.translation() + offset)) < 2e-3
     assert (X_WT.rotation().inverse() @ X_WR.rotation()).ToAngleAxis().angle() < 0.01
-    for c in planner.retracts(scene.at(X_WB), q):
+    for c in retracts(scene.at(X_WB), q, solver.options.motion.retract_distances):
         assert scene.collision_free(X_WB, c)
 
 
@@ -99,6 +100,14 @@ def test_the_strategies_run_in_order_and_one_runs_alone(example):
     two = MotionPlanner(solver.scene, solver.options.motion, strategies=solver.motion.strategies[:2])
     r = two.plan(placed, sols, pose_rng(X_WB))
     assert (r.strategy, r.order, r.lower_bound, r.repairs) == (full.strategy, full.order, full.lower_bound, full.repairs)
+
+
+def test_the_default_strategies_follow_the_list_and_take_their_settings_from_the_options():
+    options = MotionOptions(max_repairs=5, max_kto=2, rescue_repairs=0, shifted=False)
+    strategies = default_strategies(options)
+    assert [type(s) for s in strategies] == list(STRATEGIES)
+    assert [s.name for s in strategies] == ["straight", "vias", "shifted", "kto", "rescue"]
+    assert [vars(s) for s in strategies] == [{}, {"repairs": 5}, {"enabled": False}, {"repairs": 2}, {"repairs": 0}]
 
 
 def _brute_cycle(mats):
@@ -177,7 +186,7 @@ def test_a_reversed_kto_piece_runs_the_same_path_backwards():
     ctrl = [np.array([[k], [k * k], [1.0 - k]], float) for k in range(6)]
     path = BsplineTrajectory(basis, ctrl)
     piece = Piece(ctrl[0].ravel(), ctrl[-1].ravel(), path, "kto")
-    back = _reverse_piece(piece)
+    back = reverse_piece(piece)
     for s in np.linspace(0, 1, 7):
         np.testing.assert_allclose(back.path.value(s), path.value(1 - s), atol=1e-12)
     np.testing.assert_array_equal(back.q_start, piece.q_end)
