@@ -673,6 +673,47 @@ def test_defaults_come_from_the_schema_and_pass_it():
         assert check_params(name, cls.schema, {}) == cls.defaults
 
 
+#: the annotation of a constructor's hyperparameter, by its schema kind (CMA-ES's population_size also
+#: takes None, YAML's null)
+ANNOTATIONS = {"float": "float", "int": "int", "bool": "bool", "choice": "str"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_constructor_names_the_schemas_hyperparameters(name):
+    import inspect
+
+    from drake_bpo.optimizers.schema import signature_problem
+
+    cls = optimizer_class(name)
+    parameters = inspect.signature(cls.__init__).parameters
+    named = {n: p for n, p in parameters.items() if p.kind is p.KEYWORD_ONLY}
+    assert list(parameters)[:4] == ["self", "space", "seed", "kinematics"]
+    assert [(n, p.default) for n, p in named.items()] == [(p.name, p.default) for p in cls.schema]
+    assert signature_problem(name, cls.__init__, cls.schema) is None
+    for p in cls.schema:
+        assert named[p.name].annotation in (ANNOTATIONS[p.kind], f"{ANNOTATIONS[p.kind]} | None"), p.name
+        assert f"{p.name} ({p.kind}, default " in cls.__init__.__doc__  # documented from the schema
+    if cls.schema:  # the others' values pass on to the schema's check, which names them
+        assert list(parameters)[-1] == "unknown" and parameters["unknown"].kind is inspect.Parameter.VAR_KEYWORD
+
+
+def test_a_constructor_that_drifts_from_its_schema_is_refused():
+    from drake_bpo.optimizers.base import Optimizer, register
+    from drake_bpo.optimizers.schema import Param
+
+    class Drifted(Optimizer):
+        name = "test_drifted"
+        schema = (Param("a", "int", 1), Param("b", "float", 0.5))
+
+        def __init__(self, space, seed=0, kinematics=None, *, b: float = 0.5, a: int = 1, **unknown):
+            super().__init__(space, seed, kinematics, a=a, b=b, **unknown)
+
+    with pytest.raises(ValueError, match=r"test_drifted: the constructor's keyword-only parameters \{'b': 0.5, 'a': 1\} "
+                                         r"differ from the schema's hyperparameters \{'a': 1, 'b': 0.5\}"):
+        register(Drifted)
+    assert "test_drifted" not in optimizer_names()
+
+
 def test_readme_hyperparameter_table_is_the_schemas():
     from pathlib import Path
 

@@ -25,12 +25,14 @@ from drake_bpo.generate import example_task_path
 from drake_bpo.study.runner import (PLUGINS_ENV, RunSpec, default_failure_cost, expand_tasks, load_evaluations,
                                     load_runs, parse_seeds, run_grid, task_set)
 from tests.conftest import ROOT
+from tests.test_plugins import write_plugin_dist
 
 PY = sys.executable
 BUDGET = 1.0
 TASKS = [example_task_path("simple_0"), example_task_path("simple_1")]
 
-#: optimizers that misbehave on purpose, registered in every run's process through DRAKE_BPO_PLUGINS
+#: optimizers that misbehave on purpose, found in every run's process as entry-point plugins
+#: (:data:`PLUGIN_ENTRY_POINTS`), or registering themselves through DRAKE_BPO_PLUGINS (+ :data:`SELF_REGISTER`)
 PLUGIN_SOURCE = '''
 """Test-only optimizers for the runner tests."""
 import os
@@ -38,7 +40,7 @@ import resource
 import signal
 import time
 
-from drake_bpo.optimizers.base import _REGISTRY, Optimizer, register
+from drake_bpo.optimizers.base import Optimizer, register
 
 
 class Segfault(Optimizer):
@@ -59,23 +61,43 @@ class Sleeper(Optimizer):
     def ask(self):
         time.sleep(600)
         return self.space.nominal()
-
-
-for cls in (Segfault, Sleeper):
-    if cls.name not in _REGISTRY:
-        register(cls)
 '''
+
+#: the deprecated way: the module named in DRAKE_BPO_PLUGINS registers its optimizers on import
+SELF_REGISTER = '''
+for cls in (Segfault, Sleeper):
+    register(cls)
+'''
+
+#: the test optimizers as an installed plugin package declares them (group drake_bpo.optimizers)
+PLUGIN_ENTRY_POINTS = {"test_segfault": "rt_test_plugins:Segfault", "test_sleep": "rt_test_plugins:Sleeper"}
+
+
+def write_test_plugins(folder: Path) -> Path:
+    """The test optimizers in ``folder`` as an installed distribution with :data:`PLUGIN_ENTRY_POINTS`
+    (``importlib.metadata`` finds it in every process that has ``folder`` on its path)."""
+    return write_plugin_dist(folder, "rt-test-plugins", PLUGIN_ENTRY_POINTS, {"rt_test_plugins": PLUGIN_SOURCE})
 
 
 @pytest.fixture()
 def plugins(tmp_path, monkeypatch):
-    """Write the plugin module, make it importable here and in spawned children (they inherit sys.path
-    and the environment), and name it in DRAKE_BPO_PLUGINS."""
-    folder = tmp_path / "plugins"
-    folder.mkdir()
-    (folder / "rt_test_plugins.py").write_text(PLUGIN_SOURCE)
+    """The test optimizers as an entry-point plugin on the path, here and in spawned children (they
+    inherit sys.path): the runs' registries find them with no setting."""
+    folder = write_test_plugins(tmp_path / "plugins")
     monkeypatch.syspath_prepend(str(folder))
-    monkeypatch.setenv(PLUGINS_ENV, ",".join(filter(None, [os.environ.get(PLUGINS_ENV), "rt_test_plugins"])))
+    monkeypatch.delenv(PLUGINS_ENV, raising=False)
+    return folder
+
+
+@pytest.fixture()
+def env_plugins(tmp_path, monkeypatch):
+    """The test optimizers the deprecated way: a module that registers them, importable here and in
+    spawned children, named in DRAKE_BPO_PLUGINS (which they inherit)."""
+    folder = tmp_path / "env_plugins"
+    folder.mkdir()
+    (folder / "rt_env_plugins.py").write_text(PLUGIN_SOURCE + SELF_REGISTER)
+    monkeypatch.syspath_prepend(str(folder))
+    monkeypatch.setenv(PLUGINS_ENV, ",".join(filter(None, [os.environ.get(PLUGINS_ENV), "rt_env_plugins"])))
     return folder
 
 
@@ -224,7 +246,7 @@ def test_crashed_error_and_ok_runs(tmp_path, plugins):
     assert len(load_runs(tmp_path / "out")) == 3  # every run, crashed ones too, has its result.json
 
 
-def test_timeout(tmp_path, plugins):
+def test_timeout(tmp_path, env_plugins):
     spec = RunSpec(TASKS[0], "test_sleep", "xyz", 1, BUDGET, 20.0)
     t0 = time.monotonic()
     runs = run_grid([spec], tmp_path / "out", workers=2, wall_limit=3.0, progress=False)
@@ -383,7 +405,7 @@ def ray_head(ray_token):
     ray_exe = _ray_cli()
     port = _free_port()
     temp = Path(tempfile.mkdtemp(prefix="rt_ray_", dir="/tmp"))
-    (temp / "rt_test_plugins.py").write_text(PLUGIN_SOURCE)
+    write_test_plugins(temp)
     saved = _apply_env(_ray_cluster_env(ray_token))
     _reread_ray_settings()
     path = os.pathsep.join(filter(None, [str(temp), os.environ.get("PYTHONPATH")]))
@@ -421,7 +443,7 @@ def test_ray_grid_gives_the_same_records(tmp_path, tiny_grid, ray_head):
 
 
 def test_ray_crashed_timeout_and_error_runs(tmp_path, ray_head, monkeypatch):
-    monkeypatch.setenv(PLUGINS_ENV, ",".join(filter(None, [os.environ.get(PLUGINS_ENV), "rt_test_plugins"])))
+    monkeypatch.delenv(PLUGINS_ENV, raising=False)  # the workers find the entry-point plugins themselves
     specs = [RunSpec(TASKS[0], "test_segfault", "xyz", 1, BUDGET, 20.0),
              RunSpec(TASKS[0], "test_sleep", "xyz", 1, BUDGET, 20.0),
              RunSpec(tmp_path / "missing.json", "dummy", "xyz", 1, BUDGET, 20.0)]

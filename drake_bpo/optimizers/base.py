@@ -20,19 +20,30 @@ Contract (documented once here; implementations document only what differs):
   own work, every solver call, path planning and timing. :func:`run` stops when it is spent, or when the
   caller's ``stop`` says so, and returns the best so far (anytime).
 - Every evaluation becomes one row of the trace (see :data:`TRACE_COLUMNS`).
+
+Registry: optimizers are found by name (:func:`optimizer_names`, :func:`optimizer_class`,
+:func:`make_optimizer`): the bundled ones (:data:`BUNDLED`) and the plugins, the entry points of group
+:data:`ENTRY_POINT_GROUP` of the installed distributions (``NAME = "package.module:Class"`` or
+``NAME = "package.module"``), loaded at the first lookup of each process, so run processes and Ray
+workers find them too (where the plugin is installed).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
+from importlib import metadata
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 
-from drake_bpo.optimizers.schema import Param, check_params
+from drake_bpo.errors import DrakeBpoError
+from drake_bpo.optimizers.schema import (Param, check_params, keyword_parameters, keywords_doc,
+                                        signature_problem)
 from drake_bpo.optimizers.schema import defaults as schema_defaults
 from drake_bpo.space import Space
 
@@ -120,7 +131,11 @@ class Optimizer:
         seed: seeds all of the optimizer's randomness.
         kinematics: the robot's kinematics at the task (:class:`~drake_bpo.kinematics.Kinematics`),
             for optimizers with ``needs_kinematics``; ignored by the others.
-        **params: hyperparameters, checked against :attr:`schema` (ValueError naming the field).
+        **params: hyperparameters, checked against :attr:`schema` (ValueError naming the field). A
+            subclass's constructor names them, keyword-only, typed and with the schema's defaults
+            (``GeneticAlgorithm(space, seed=0, kinematics=None, *, population_size: int = 25, ...)``; its
+            docstring lists them from the schema), and hands them on here with any others it was given
+            (``**unknown``: refused here, naming them).
     """
 
     name: ClassVar[str] = "abstract"
@@ -130,7 +145,7 @@ class Optimizer:
     #: True when the optimizer needs the robot's kinematics besides ask/tell
     needs_kinematics: ClassVar[bool] = False
 
-    def __init__(self, space: Space, seed: int = 0, kinematics: "Kinematics | None" = None, **params: Any):
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, **params: Any):
         self.params = check_params(self.name, self.schema, params)
         self.space = space
         self.seed = int(seed)
@@ -146,6 +161,11 @@ class Optimizer:
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls.defaults = schema_defaults(cls.schema)
+        init = vars(cls).get("__init__")
+        if cls.schema and init is not None and keyword_parameters(init):
+            # a constructor naming its hyperparameters: their docs come from the one declaration, the schema
+            summary = inspect.cleandoc(init.__doc__ or f"The optimizer {cls.name!r}.")
+            init.__doc__ = f"{summary}\n\n{keywords_doc(cls.schema)}"
 
     def ask(self) -> np.ndarray:
         raise NotImplementedError
@@ -211,16 +231,43 @@ class OneAtATime(Optimizer):
 
 _REGISTRY: dict[str, type[Optimizer]] = {}
 
+#: the entry-point group of optimizer plugins: ``NAME = "package.module"`` or ``"package.module:Class"``
+ENTRY_POINT_GROUP = "drake_bpo.optimizers"
+
+#: the modules that hold the bundled optimizers (each registers itself on import)
+BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd", "tpe", "cma_es")
+
+
+class PluginError(DrakeBpoError):
+    """An optimizer plugin (an entry point of :data:`ENTRY_POINT_GROUP`) that cannot be loaded: it fails to
+    import, names no optimizer class, or takes the name of a bundled or another plugin's optimizer."""
+
+
+def _is_bundled(cls: type) -> bool:
+    return cls.__module__.startswith(f"{__package__}.")
+
 
 def register(cls: type[Optimizer]) -> type[Optimizer]:
-    """Class decorator: make an optimizer available by its ``name``; duplicate names are an error."""
+    """Class decorator: make an optimizer available by its ``name``; duplicate names are an error, and so is
+    a constructor whose keyword-only parameters are not its schema's (names, order, defaults: see
+    :func:`~drake_bpo.optimizers.schema.signature_problem`). A class from outside ``drake_bpo.optimizers``
+    (a plugin) is registered after the bundled optimizers, so that it cannot take one of their names."""
+    if not _is_bundled(cls):
+        _load_bundled()
     if cls.name in _REGISTRY:
-        raise ValueError(f"an optimizer named {cls.name!r} is already registered ({_REGISTRY[cls.name].__name__})")
+        other = _REGISTRY[cls.name]
+        owner = "a bundled optimizer" if _is_bundled(other) else f"{other.__module__}.{other.__qualname__}"
+        raise ValueError(f"an optimizer named {cls.name!r} is already registered ({owner}: {other.__name__}); "
+                         f"{cls.__module__}.{cls.__qualname__} needs another name")
+    problem = signature_problem(cls.name, cls.__init__, cls.schema)
+    if problem:
+        raise ValueError(problem)
     _REGISTRY[cls.name] = cls
     return cls
 
 
 def optimizer_names() -> list[str]:
+    """The registered optimizers' names, sorted: the bundled ones and the plugins'."""
     _load_all()
     return sorted(_REGISTRY)
 
@@ -240,13 +287,59 @@ def make_optimizer(name: str, space: Space, seed: int = 0, kinematics=None, **pa
     return cls(space, seed, kinematics, **params)
 
 
-#: the modules that hold the bundled optimizers (each registers itself on import)
-BUNDLED = ("dummy", "random_search", "ga", "bo", "sgd", "tpe", "cma_es")
+def _load_bundled() -> None:
+    for module in BUNDLED:
+        importlib.import_module(f"{__package__}.{module}")
+
+
+#: True once every plugin entry point loaded (they are loaded at the first registry lookup of a process)
+_plugins_loaded = False
 
 
 def _load_all() -> None:
-    for module in BUNDLED:
-        importlib.import_module(f"drake_bpo.optimizers.{module}")
+    """The bundled optimizers, then (once per process) the plugins: every entry point of
+    :data:`ENTRY_POINT_GROUP`. A failing plugin raises :class:`PluginError` at every lookup until it loads."""
+    global _plugins_loaded
+    _load_bundled()
+    if not _plugins_loaded:
+        for entry_point in metadata.entry_points(group=ENTRY_POINT_GROUP):
+            _load_plugin(entry_point)
+        _plugins_loaded = True
+
+
+def _load_plugin(entry_point: metadata.EntryPoint) -> None:
+    """Register the optimizer of one entry point: ``NAME = "module:Class"`` registers the class (its ``name``
+    must be NAME), ``NAME = "module"`` imports the module, which registers it (``@register``) or holds an
+    :class:`Optimizer` subclass whose ``name`` is NAME. Loading it again changes nothing."""
+    name = entry_point.name
+    dist = entry_point.dist
+    where = (f"optimizer plugin {name!r} (entry point {name} = {entry_point.value} in group "
+             f"{ENTRY_POINT_GROUP}" + (f", from {dist.name} {dist.version})" if dist is not None else ")"))
+    if name in _REGISTRY and _is_bundled(_REGISTRY[name]):
+        raise PluginError(f"{where}: {name!r} is the name of a bundled optimizer; the plugin needs another name")
+    try:
+        loaded = entry_point.load()
+    except Exception as e:  # noqa: BLE001 - any failure of a plugin's import is reported as the plugin's
+        raise PluginError(f"{where} failed to load: {type(e).__name__}: {e}") from e
+    if isinstance(loaded, ModuleType):
+        if name in _REGISTRY:
+            return
+        found = [c for c in vars(loaded).values()
+                 if isinstance(c, type) and issubclass(c, Optimizer) and c.name == name]
+        if not found:
+            raise PluginError(f"{where}: module {loaded.__name__} registers no optimizer named {name!r} and "
+                              f"holds no Optimizer subclass with name = {name!r}")
+        loaded = found[0]
+    if not (isinstance(loaded, type) and issubclass(loaded, Optimizer)):
+        raise PluginError(f"{where}: {entry_point.value} is not a module or an Optimizer subclass: {loaded!r}")
+    if loaded.name != name:
+        raise PluginError(f"{where}: the class's name is {loaded.name!r}; it must be the entry point's name")
+    if _REGISTRY.get(name) is loaded:
+        return
+    try:
+        register(loaded)
+    except ValueError as e:
+        raise PluginError(f"{where}: {e}") from e
 
 
 @dataclass

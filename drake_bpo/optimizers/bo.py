@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import skopt
@@ -23,6 +23,10 @@ from threadpoolctl import ThreadpoolController
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, free_coordinates, register
 from drake_bpo.optimizers.schema import Param, Tune
+from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
 
 ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge", "EIps", "PIps")
 INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")
@@ -91,8 +95,14 @@ class BayesianOptimization(Optimizer):
               choices=ACQ_OPTIMIZERS, tune=Tune()),
     )
 
-    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
-        super().__init__(space, seed, kinematics, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, *,
+                 acq_func: str = "EI", kappa: float = 1.96, xi: float = 0.0973, n_initial_points: int = 31,
+                 initial_point_generator: str = "hammersly", ask_strategy: str = "default", batch_size: int = 1,
+                 acq_optimizer: str = "sampling", **unknown: Any):
+        """skopt's optimizer over the free coordinates, seeded from ``seed``'s stream (``kinematics``: unused)."""
+        super().__init__(space, seed, kinematics, acq_func=acq_func, kappa=kappa, xi=xi,
+                         n_initial_points=n_initial_points, initial_point_generator=initial_point_generator,
+                         ask_strategy=ask_strategy, batch_size=batch_size, acq_optimizer=acq_optimizer, **unknown)
         p = self.params
 
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)

@@ -24,13 +24,17 @@ seed, the population size and ``should_stop()``; IPOP on top of it is a few line
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cmaes import CMA
 
 from drake_bpo.optimizers.base import OneAtATime, register
 from drake_bpo.optimizers.schema import Param, Tune
+from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
 
 
 @register
@@ -58,10 +62,14 @@ class CMAES(OneAtATime):
         Param("inc_popsize", "int", 2, "the population's factor at each restart (2: IPOP)", low=1),
     )
 
-    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
-        if params.get("population_size", 0) is None:  # YAML's null: the library's default
-            params["population_size"] = 0
-        super().__init__(space, seed, kinematics, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, *,
+                 sigma0: float = 1 / 6, population_size: int | None = 0, inc_popsize: int = 2, **unknown: Any):
+        """The first CMA run at the centre of the free coordinates' bounds (``kinematics``: unused);
+        ``population_size`` None (YAML's null) is 0, the library's default."""
+        if population_size is None:
+            population_size = 0
+        super().__init__(space, seed, kinematics, sigma0=sigma0, population_size=population_size,
+                         inc_popsize=inc_popsize, **unknown)
         p = self.params
         pop = p["population_size"]
         self._inc = p["inc_popsize"]

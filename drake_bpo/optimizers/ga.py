@@ -18,13 +18,17 @@ import logging
 import queue
 import threading
 import warnings
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 import pygad
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, check_told, register
 from drake_bpo.optimizers.schema import Param, Tune
+from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
 
 #: standard deviation of the Gaussian mutation noise (m for positions, rad for rotation elements)
 MUTATION_STD = 1.0
@@ -178,8 +182,16 @@ class GeneticAlgorithm(Optimizer):
         Param("parent_selection_type", "choice", "sss", "PyGAD's parent selection", choices=PARENT_SELECTION_TYPES),
     )
 
-    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
-        super().__init__(space, seed, kinematics, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, *,
+                 population_size: int = 25, num_parents_mating: int = 14, num_generations: int = 264,
+                 mutation_probability: float = 0.269, crossover_type: str = "single_point", keep_elitism: int = 3,
+                 keep_parents: int = 12, parent_selection_type: str = "sss", **unknown: Any):
+        """The GA, its initial population drawn from ``seed``'s stream (``kinematics``: unused)."""
+        super().__init__(space, seed, kinematics, population_size=population_size,
+                         num_parents_mating=num_parents_mating, num_generations=num_generations,
+                         mutation_probability=mutation_probability, crossover_type=crossover_type,
+                         keep_elitism=keep_elitism, keep_parents=keep_parents,
+                         parent_selection_type=parent_selection_type, **unknown)
         p = self.params
         pop, gens, mating = p["population_size"], p["num_generations"], p["num_parents_mating"]
         keep_parents, elitism, prob = p["keep_parents"], p["keep_elitism"], p["mutation_probability"]

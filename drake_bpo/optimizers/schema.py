@@ -11,7 +11,10 @@ Each optimizer class declares ``schema``, a tuple of :class:`Param`. That one de
   :class:`Tune`: the range or choices, log scale, a bound taken from another parameter sampled before
   it, a condition on those (BO's ``kappa`` only for LCB), an Optuna name and its map when the sampled
   quantity is not the parameter itself (Adam's β = 1 − ``one_minus_beta1``);
-- the README's hyperparameter table (:func:`markdown_table`; a test keeps the two equal).
+- the README's hyperparameter table (:func:`markdown_table`; a test keeps the two equal);
+- the constructor's documentation (:func:`keywords_doc`): each optimizer's constructor names its
+  hyperparameters as keyword-only parameters, typed and with the schema's defaults, which
+  :func:`signature_problem` checks when the class is registered (and a test for every bundled one).
 
 Parameters are sampled in schema order, so the order of a schema is part of what a tuning run with a
 given seed proposes.
@@ -19,6 +22,7 @@ given seed proposes.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass
 from numbers import Real
@@ -210,6 +214,32 @@ def check_params(owner: str, schema: tuple[Param, ...], given: dict[str, Any]) -
     return values
 
 
+def keyword_parameters(init: Callable) -> list[tuple[str, Any]]:
+    """The keyword-only parameters of a constructor and their defaults, in order."""
+    return [(n, p.default) for n, p in inspect.signature(init).parameters.items() if p.kind is p.KEYWORD_ONLY]
+
+
+def signature_problem(owner: str, init: Callable, schema: tuple[Param, ...]) -> str | None:
+    """Why the keyword-only parameters of the constructor ``init`` are not the hyperparameters of
+    ``schema`` (the same names in schema order, each default equal and of the same type), or None when
+    they are, or when it names none (a ``**params`` constructor: the schema alone checks them)."""
+    named = keyword_parameters(init)
+    if not named:
+        return None
+    declared = [(p.name, p.default) for p in schema]
+    if [(n, type(d), d) for n, d in named] != [(n, type(d), d) for n, d in declared]:
+        return (f"{owner}: the constructor's keyword-only parameters {dict(named)} differ from the schema's "
+                f"hyperparameters {dict(declared)} (names, order, defaults)")
+    return None
+
+
+def keywords_doc(schema: Iterable[Param]) -> str:
+    """The hyperparameters as a docstring section: name, kind, default, meaning and allowed values."""
+    lines = ["Keyword Args (the optimizer's ``schema``; others: ParamError naming them):"]
+    lines += [f"    {p.name} ({p.kind}, default {_default_text(p)}): {p.doc}; {p.allowed()}." for p in schema]
+    return "\n".join(lines)
+
+
 def tuned(schema: Iterable[Param]) -> list[Param]:
     """The parameters ``drake-bpo tune`` samples, in sampling order."""
     return [p for p in schema if p.tune is not None]
@@ -243,6 +273,10 @@ def _tune_text(p: Param) -> str:
     return text + (f" ({t.note})" if t.note else "")
 
 
+def _default_text(p: Param) -> str:
+    return f"{p.default:.6g}" if isinstance(p.default, float) else str(p.default)
+
+
 def markdown_table(classes: Iterable[type]) -> str:
     """The hyperparameter table of the given optimizer classes (their ``name`` and ``schema``), as the
     README holds it."""
@@ -250,7 +284,6 @@ def markdown_table(classes: Iterable[type]) -> str:
              "|---|---|---|---|---|---|---|"]
     for cls in classes:
         for p in cls.schema:
-            default = p.default if not isinstance(p.default, float) else f"{p.default:.6g}"
-            lines.append(f"| `{cls.name}` | `{p.name}` | {p.kind} | {default} | {p.allowed()} | "
+            lines.append(f"| `{cls.name}` | `{p.name}` | {p.kind} | {_default_text(p)} | {p.allowed()} | "
                          f"{_tune_text(p)} | {p.doc} |")
     return "\n".join(lines)

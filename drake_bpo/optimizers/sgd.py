@@ -27,6 +27,7 @@ as it scores any base pose: its cost does not depend on who proposed it (``drake
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -36,6 +37,10 @@ from drake_bpo.ik import IKOptions, angular_distance
 from drake_bpo.optimizers.base import Optimizer, register
 from drake_bpo.optimizers.schema import Param, Tune
 from drake_bpo.robot import sample_configuration
+from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
 DISTINCT = IKOptions.distinct  # screen postures are distinct as the solver's IK counts them [rad] modulo 2π
@@ -121,8 +126,15 @@ class AdamSGD(Optimizer):
     #: the hyperparameters that make the study's plain variant
     PLAIN = {"start_tries": 1, "extra_postures": 0, "screen_collisions": False, "descents_per_ask": 1}
 
-    def __init__(self, space, seed=0, kinematics=None, **params):
-        super().__init__(space, seed, kinematics, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, *, lr: float = 0.392,
+                 beta1: float = 0.875, beta2: float = 0.974, local_ik_iter: int = 33, local_opt_steps: int = 44,
+                 eps: float = 1e-8, damping: float = 0.05, max_ik_step: float = 0.6, start_tries: int = 200,
+                 extra_postures: int = 4, screen_collisions: bool = True, descents_per_ask: int = 4, **unknown: Any):
+        """Adam over IK solutions; ``kinematics`` is required (:class:`~drake_bpo.kinematics.Kinematics`)."""
+        super().__init__(space, seed, kinematics, lr=lr, beta1=beta1, beta2=beta2, local_ik_iter=local_ik_iter,
+                         local_opt_steps=local_opt_steps, eps=eps, damping=damping, max_ik_step=max_ik_step,
+                         start_tries=start_tries, extra_postures=extra_postures,
+                         screen_collisions=screen_collisions, descents_per_ask=descents_per_ask, **unknown)
         self.descents = 0
         self.converged = 0
 

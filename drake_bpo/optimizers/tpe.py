@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import warnings
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import optuna
@@ -25,6 +25,10 @@ from optuna.distributions import FloatDistribution
 
 from drake_bpo.optimizers.base import OneAtATime, register
 from drake_bpo.optimizers.schema import Param, Tune
+from drake_bpo.space import Space
+
+if TYPE_CHECKING:
+    from drake_bpo.kinematics import Kinematics
 
 COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -66,8 +70,11 @@ class TPE(OneAtATime):
               tune=Tune(choices=(False, True))),
     )
 
-    def __init__(self, space, seed: int = 0, kinematics=None, **params: Any):
-        super().__init__(space, seed, kinematics, **params)
+    def __init__(self, space: Space, seed: int = 0, kinematics: Kinematics | None = None, *,
+                 n_startup_trials: int = 10, multivariate: bool = True, **unknown: Any):
+        """An in-memory Optuna study with a TPE sampler seeded from ``seed``'s stream (``kinematics``: unused)."""
+        super().__init__(space, seed, kinematics, n_startup_trials=n_startup_trials, multivariate=multivariate,
+                         **unknown)
         p = self.params
         n_startup = p["n_startup_trials"]
         lower, upper = np.asarray(space.lower, float), np.asarray(space.upper, float)

@@ -318,7 +318,8 @@ def _run_ray(todo: deque, out_dir: Path, workers: int | None, address: str, limi
         raise RuntimeError("run_grid: ray_address given but Ray is not installed (pip install ray)") from e
 
     env = dict(THREAD_ENV)
-    if os.environ.get(PLUGINS_ENV):
+    # entry-point plugins need nothing here: each worker's registry loads those installed on its node
+    if os.environ.get(PLUGINS_ENV):  # deprecated
         env[PLUGINS_ENV] = os.environ[PLUGINS_ENV]
     owner = not ray.is_initialized()
     if owner:

@@ -6,10 +6,12 @@ The run id contains a hash of the task file's content, the budget, the failure c
 hyperparameters (and whatever else changes a run's result), so changing any of these makes new runs
 beside the old ones.
 
-Plugins: the environment variable ``DRAKE_BPO_PLUGINS`` (a comma-separated list of importable modules)
-names modules that every run imports before building its optimizer, so that third-party optimizers can
-register themselves (``@drake_bpo.optimizers.base.register``) and be benchmarked by name. Child processes
-and Ray workers inherit it.
+Plugins: a third-party optimizer is an installed package that declares an entry point in group
+``drake_bpo.optimizers`` (``drake_bpo.optimizers.base.ENTRY_POINT_GROUP``); the registry loads them at its
+first lookup in every process (the driver's, each run's, each Ray worker's), so no setting is needed.
+Deprecated, for one release: the environment variable ``DRAKE_BPO_PLUGINS`` (a comma-separated list of
+importable modules) names modules that every run imports before building its optimizer, so that they can
+register themselves (``@drake_bpo.optimizers.base.register``); child processes and Ray workers inherit it.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import importlib
 import json
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -30,7 +33,8 @@ from drake_bpo.errors import InputError
 # drake_bpo.solver and drake_bpo.urdf_robot (Drake) are imported where used: importing this module stays light
 
 
-#: environment variable: comma-separated modules every run imports first (optimizer plugins)
+#: environment variable: comma-separated modules every run imports first (optimizer plugins; deprecated:
+#: declare an entry point in group ``drake_bpo.optimizers`` instead)
 PLUGINS_ENV = "DRAKE_BPO_PLUGINS"
 
 
@@ -301,9 +305,16 @@ def parse_seeds(text: str) -> list[int]:
 
 def load_plugins(modules: str | None = None) -> list[str]:
     """Import the plugin modules named in ``modules`` (default: ``$DRAKE_BPO_PLUGINS``), a comma-separated
-    list, so that their optimizers register themselves. Returns the module names imported."""
+    list, so that their optimizers register themselves. Returns the module names imported.
+
+    Deprecated (a DeprecationWarning when it imports any): entry-point plugins (group
+    ``drake_bpo.optimizers``) are found by the registry itself; this remains for one release."""
     text = os.environ.get(PLUGINS_ENV, "") if modules is None else modules
     names = [m.strip() for m in text.split(",") if m.strip()]
+    if names:
+        warnings.warn(f"{PLUGINS_ENV} (and load_plugins) is deprecated and goes in the next release: declare each "
+                      f"optimizer plugin as an entry point in group 'drake_bpo.optimizers' of its package "
+                      f"(modules named: {', '.join(names)})", DeprecationWarning, stacklevel=2)
     for name in names:
         importlib.import_module(name)
     return names
