@@ -720,5 +720,6 @@ def test_docs_hyperparameter_table_is_the_schemas():
     from drake_bpo.optimizers.schema import markdown_table
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "how_it_works.md").read_text()
-    table = markdown_table(optimizer_class(n) for n in NAMES)
+    bundled = [optimizer_class(n) for n in NAMES if optimizer_class(n).__module__.startswith("drake_bpo.")]
+    table = markdown_table(bundled)  # a plugin installed in this venv is not in the docs
     assert table in page, "docs/how_it_works.md's hyperparameter table differs from the schemas: paste markdown_table()'s output"
