@@ -49,7 +49,7 @@ from pydrake.systems.framework import Context
 from drake_bpo.analytic_ik import ClosedFormArm, closed_form
 from drake_bpo.errors import check_ranges
 from drake_bpo.robot import one_turn
-from drake_bpo.scene import Base, PlacedScene, Scene
+from drake_bpo.scene import PlacedScene, Scene
 from drake_bpo.task import Goal
 
 # scipy.stats (~0.6 s to import) is imported inside fixed_starts, the one function that needs it
@@ -115,11 +115,18 @@ POSTURE_FLIPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], ...]] = {
     "spherical": posture_flips(False), "parallel": posture_flips(True)}
 
 
+def _at_identity(scene: Scene, q: np.ndarray | None = None, context: Context | None = None) -> Context:
+    """A plant context (``context``, else a new one) with the arm at q [rad] (default 0) and the base B
+    at the identity (B = W): the arm's own geometry, whatever the base pose."""
+    context = context or scene.plant.CreateDefaultContext()
+    q = np.zeros(scene.num_joints) if q is None else q
+    scene.plant.SetPositions(context, scene.at(RigidTransform()).full_q(q))
+    return context
+
+
 def _axes(scene: Scene) -> list[np.ndarray]:
     """The arm's joint axes in W at q = 0 with the base at the identity."""
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    context = _at_identity(scene)
     return [j.frame_on_parent().CalcPoseInWorld(context).rotation() @ np.asarray(j.revolute_axis(), float)
             for j in scene.robot.joints]
 
@@ -180,9 +187,7 @@ def _lateral_offset(scene: Scene) -> float:
 
 def _axis_line(scene: Scene, k: int, q: np.ndarray | None = None, context=None) -> tuple[np.ndarray, np.ndarray]:
     """Joint k's origin and unit axis in W, at q (default 0), the base at the identity."""
-    plant = scene.plant
-    context = context or plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints) if q is None else q))
+    context = _at_identity(scene, q, context)
     j = scene.robot.joints[k]
     X = j.frame_on_child().CalcPoseInWorld(context)
     u = X.rotation() @ np.asarray(j.revolute_axis(), float)
@@ -213,9 +218,7 @@ def zero_offsets(scene: Scene) -> tuple[float, float, float]:
     """(α0, β0, γ0) [rad] of :func:`_flip`: at q = 0, the signed angles about J2's axis from J1's axis
     to J2 → J3, from there to J3 → J4 and to J4 → TCP (joint origins projected onto the plane normal to
     J2's axis); an angle below 1e-9 rad (or between a vanishing projection) is 0."""
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    context = _at_identity(scene)
     frames = [j.frame_on_child().CalcPoseInWorld(context) for j in scene.robot.joints[:4]]
     p = [X.translation() for X in frames]
     u = _axes(scene)[1]
@@ -364,9 +367,9 @@ class _Program:
         b = placed.base_coordinates
         self.base_binding.evaluator().set_bounds(b, b)
 
-    def solve(self, X_WB: Base, q0: np.ndarray) -> np.ndarray | None:
-        """Solve from the arm start q0 at base X_WB (or a placed scene); the arm q on success, else None."""
-        placed = self.scene.at(X_WB)
+    def solve(self, placed: PlacedScene, q0: np.ndarray) -> np.ndarray | None:
+        """Solve from the arm start q0 [rad] with the base where the placed scene has it; the arm q on
+        success, else None."""
         self._pin_base(placed)
         guess = placed.full_q(q0)
         try:
@@ -377,24 +380,17 @@ class _Program:
             return None
         return result.GetSolution(self.arm_vars)
 
-    def accepts(self, X_WB: Base, q: np.ndarray) -> bool:
-        """True when the arm configuration q [rad] at base X_WB (or a placed scene) satisfies every
+    def accepts(self, placed: PlacedScene, q: np.ndarray) -> bool:
+        """True when the arm configuration q [rad] at the placed scene's base satisfies every
         constraint of this program (within 1e-6), i.e. it is an answer SNOPT could have returned
         (~0.04 ms)."""
-        return self.accepts_all(X_WB, [q])[0]
+        return self.accepts_all(placed, [q])[0]
 
-    def accepts_all(self, X_WB: Base, qs: "list[np.ndarray] | np.ndarray") -> list[bool]:
+    def accepts_all(self, placed: PlacedScene, qs: "list[np.ndarray] | np.ndarray") -> list[bool]:
         """:meth:`accepts` of each arm configuration, the base pinned once."""
-        placed = self.scene.at(X_WB)
         self._pin_base(placed)
         constraints = self.prog.GetAllConstraints()
         return [bool(self.prog.CheckSatisfied(constraints, placed.full_q(q), 1e-6)) for q in qs]
-
-
-def dls_step(scene: Scene, context, X_WB: RigidTransform | None, q: np.ndarray, X_WG: RigidTransform,
-             damping: float, max_step: float = math.inf) -> tuple[np.ndarray, RigidTransform, np.ndarray]:
-    """:func:`dls_step_at` with the base at X_WB."""
-    return dls_step_at(scene.at(X_WB), context, q, X_WG, damping, max_step)
 
 
 def dls_step_at(placed: PlacedScene, context, q: np.ndarray, X_WG: RigidTransform, damping: float,
@@ -437,7 +433,7 @@ class GoalIK:
 
     Example:
         >>> ik = GoalIK(scene)
-        >>> res = ik.solve_goal(0, X_WB)
+        >>> res = ik.solve_goal(0, scene.at(X_WB))
         >>> res.solutions      # list of arm configurations [rad]
     """
 
@@ -478,20 +474,20 @@ class GoalIK:
             out = np.where(((out < lo) | (out > hi)) & (twin >= lo) & (twin <= hi), twin, out)
         return out
 
-    def accepts(self, i: int, X_WB: Base, q: np.ndarray) -> bool:
-        """True when q [rad] at base X_WB (or a placed scene) puts the TCP where goal i's posture search
-        aims (inside ``pose_tolerance`` of the goal's tolerance) within the joint limits."""
-        return self._program(i, False).accepts(X_WB, q)
+    def accepts(self, i: int, placed: PlacedScene, q: np.ndarray) -> bool:
+        """True when q [rad] at the placed scene's base puts the TCP where goal i's posture search aims
+        (inside ``pose_tolerance`` of the goal's tolerance) within the joint limits."""
+        return self._program(i, False).accepts(placed, q)
 
-    def torque_ok(self, X_WB: Base, q: np.ndarray) -> bool:
-        tau = self.scene.at(X_WB).gravity_torque(q)
+    def torque_ok(self, placed: PlacedScene, q: np.ndarray) -> bool:
+        """True when the static (gravity) torque [N·m] at arm q [rad] is within the limits."""
+        tau = placed.gravity_torque(q)
         return bool(np.all(np.abs(tau) <= self.scene.limits.tau_max))
 
-    def check(self, X_WB: Base, q: np.ndarray) -> tuple[Verdict, float]:
+    def check(self, placed: PlacedScene, q: np.ndarray) -> tuple[Verdict, float]:
         """(verdict, d): :attr:`Verdict.OK` when q keeps the scene's margin and the static torque
         limits, else :attr:`Verdict.CLEARANCE` or :attr:`Verdict.TORQUE`; d [m] is the smallest distance
         less the margin (the checker's), so the margin holds exactly when d >= 0."""
-        placed = self.scene.at(X_WB)
         d = placed.min_distance(q, influence=0.05, exact_below=0.0)
         if d < 0:
             return Verdict.CLEARANCE, d
@@ -499,11 +495,11 @@ class GoalIK:
             return Verdict.TORQUE, d
         return Verdict.OK, d
 
-    def postures(self, i: int, X_WB: Base, deadline: float | None = None) -> tuple[list[np.ndarray], int]:
-        """Every posture of goal i at base X_WB (or a placed scene) that the search finds (see the module
+    def postures(self, i: int, placed: PlacedScene, deadline: float | None = None) -> tuple[list[np.ndarray], int]:
+        """Every posture of goal i at the placed scene's base that the search finds (see the module
         doc, steps 1–3): (postures wrapped near 0 [rad] in the order found, SNOPT solves made). Stops
         early at the absolute ``deadline`` (time.process_time())."""
-        prog, placed = self._program(i, False), self.scene.at(X_WB)
+        prog = self._program(i, False)
         if self.closed_form is not None:
             return self._closed_form_postures(i, prog, placed), 0
         found: list[np.ndarray] = []
@@ -555,7 +551,7 @@ class GoalIK:
         search's (``options.distinct``), two exact postures near each other are both kept: near a
         singularity (the elbow almost straight) two branches lie 0.1–0.3 rad apart, and the tour may
         need either."""
-        X_BG = self.scene.base_pose(placed.X_WB).inverse() @ self.goals[i].X_WG
+        X_BG = placed.X_WB.inverse() @ self.goals[i].X_WG
         Q = self.canonical(self.closed_form.candidates(X_BG))
         Q = Q[np.all((Q >= self._lower) & (Q <= self._upper), axis=1)]
         found: list[np.ndarray] = []
@@ -564,8 +560,8 @@ class GoalIK:
                 found.append(q)
         return found
 
-    def solve_goal(self, i: int, X_WB: Base, deadline: float | None = None) -> GoalIKResult:
-        """The collision-free postures of goal i at base X_WB or a placed scene (see the module doc):
+    def solve_goal(self, i: int, placed: PlacedScene, deadline: float | None = None) -> GoalIKResult:
+        """The collision-free postures of goal i at the placed scene's base (see the module doc):
         every posture the search finds that keeps the margin and the static torque limits; when none
         does, up to ``clearance_solves`` solutions of the clearance program started from the colliding
         postures, closest to clear first. ``deadline``: absolute time.process_time() [s] after which it
@@ -573,7 +569,6 @@ class GoalIK:
         opt = self.options
         res = GoalIKResult()
         t0 = time.process_time()
-        placed = self.scene.at(X_WB)
         found, res.attempts = self.postures(i, placed, deadline)
         res.pose_found, res.postures = bool(found), len(found)
         res.pose_seconds = time.process_time() - t0

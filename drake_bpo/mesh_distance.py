@@ -30,12 +30,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
-from pydrake.math import RigidTransform
 
 from drake_bpo.meshes import load_mesh
+
+if TYPE_CHECKING:
+    from drake_bpo.scene import PlacedScene
 
 # python-fcl and scipy.spatial are imported inside the functions that measure triangles: the module's plain
 # records (PairDistance) and numpy helpers need neither
@@ -151,7 +154,8 @@ class MeshDistance:
     """Distances of the robot in ``scene`` to the obstacles and to itself, mesh obstacles measured on
     their real triangles (see the module doc).
 
-    Queries use (and set) the scene's own context. Built once per scene: reads each mesh file once
+    Queries take this scene placed at a base pose (:meth:`drake_bpo.scene.Scene.at`) and use (and set)
+    the scene's own context. Built once per scene: reads each mesh file once
     (its BVH: ~10 ms for 13k triangles).
 
     Attributes:
@@ -187,10 +191,11 @@ class MeshDistance:
                 self._obstacle_label[gid] = f"obstacle {scene.task.obstacles[oi].id!r}"
 
     # ---- queries -----------------------------------------------------------------------------------
-    def pairs(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float,
+    def pairs(self, placed: PlacedScene, q: np.ndarray, influence: float,
               robot: set | None = None) -> list[PairDistance]:
-        """Every unfiltered pair closer than ``influence`` [m] at base X_WB (ignored on a fixed-base
-        scene) and arm q [rad]: one per robot geometry and mesh (exact), one per other pair (Drake).
+        """Every unfiltered pair closer than ``influence`` [m] with the base where ``placed`` (this
+        scene at a base pose, :meth:`drake_bpo.scene.Scene.at`) has it and the arm at q [rad]: one per
+        robot geometry and mesh (exact), one per other pair (Drake).
         ``robot``: only the pairs with one of these robot GeometryIds on the robot side.
 
         Raises:
@@ -198,7 +203,7 @@ class MeshDistance:
         import fcl
 
         scene = self.scene
-        scene.set_configuration(X_WB, q)
+        placed.set_configuration(q)
         query = scene.scene_graph.get_query_output_port().Eval(
             scene.scene_graph.GetMyContextFromRoot(scene.context))
         out: list[PairDistance] = []
@@ -230,39 +235,39 @@ class MeshDistance:
                 out.append(PairDistance(d, label, mesh.label, "mesh", gid))
         return out
 
-    def closest(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1) -> PairDistance | None:
+    def closest(self, placed: PlacedScene, q: np.ndarray, influence: float = 0.1) -> PairDistance | None:
         """The closest pair within ``influence`` [m], or None."""
-        found = self.pairs(X_WB, q, influence)
+        found = self.pairs(placed, q, influence)
         return min(found, key=lambda p: p.distance) if found else None
 
-    def clearance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1) -> float:
+    def clearance(self, placed: PlacedScene, q: np.ndarray, influence: float = 0.1) -> float:
         """The smallest signed distance [m] of the robot to the obstacles and to itself, capped at
         ``influence``; -inf when Drake's query fails."""
         try:
-            best = self.closest(X_WB, q, influence)
+            best = self.closest(placed, q, influence)
         except RuntimeError:
             return -math.inf
         return influence if best is None else best.distance
 
-    def too_close(self, X_WB: RigidTransform | None, q: np.ndarray, margin: float = 0.0,
+    def too_close(self, placed: PlacedScene, q: np.ndarray, margin: float = 0.0,
                   self_margin: float | None = None) -> PairDistance | None:
         """The closest pair that breaks the margin: robot-obstacle pairs nearer than ``margin`` [m],
         robot-robot pairs nearer than ``self_margin`` [m] (default ``margin``); None when none does.
         Raises RuntimeError like :meth:`pairs`."""
         self_margin = margin if self_margin is None else self_margin
-        bad = [p for p in self.pairs(X_WB, q, max(margin, self_margin) + 1e-9)
+        bad = [p for p in self.pairs(placed, q, max(margin, self_margin) + 1e-9)
                if p.distance < (self_margin if p.kind == "self" else margin)]
         return min(bad, key=lambda p: p.distance) if bad else None
 
-    def free(self, X_WB: RigidTransform | None, q: np.ndarray, margin: float = 0.0,
+    def free(self, placed: PlacedScene, q: np.ndarray, margin: float = 0.0,
              self_margin: float | None = None) -> bool:
         """True when no pair breaks the margins (see :meth:`too_close`); a failed query is not free."""
         try:
-            return self.too_close(X_WB, q, margin, self_margin) is None
+            return self.too_close(placed, q, margin, self_margin) is None
         except RuntimeError:
             return False
 
-    def edge_too_close(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, step: float,
+    def edge_too_close(self, placed: PlacedScene, q_a: np.ndarray, q_b: np.ndarray, step: float,
                        margin: float = 0.0, self_margin: float | None = None) -> tuple[float, PairDistance | None] | None:
         """The first configuration on the straight joint-space segment q_a → q_b (every ``step`` rad
         of |q_b - q_a|, ends included) that breaks the margins: (s in [0, 1] along the segment, the
@@ -276,14 +281,14 @@ class MeshDistance:
         qs = [q_a + s * (q_b - q_a) for s in s_all]
         scene = self.scene
         try:
-            screened = scene.checker.CheckConfigsCollisionFree([scene.full_q(X_WB, q) for q in qs])
+            screened = scene.checker.CheckConfigsCollisionFree([placed.full_q(q) for q in qs])
         except RuntimeError:
-            screened = [scene.collision_free(X_WB, q, exact=False) for q in qs]
+            screened = [placed.collision_free(q, exact=False) for q in qs]
         for s, q, ok in zip(s_all, qs, screened):
             if ok:
                 continue
             try:
-                bad = self.too_close(X_WB, q, margin, self_margin)
+                bad = self.too_close(placed, q, margin, self_margin)
             except RuntimeError:
                 return float(s), None
             if bad is not None:

@@ -210,12 +210,13 @@ def tcp_at_goals(task, solution, solver) -> list[tuple[RigidTransform, RigidTran
     """(X_WG, X_WT) per goal the solution visits: the goal pose, and the TCP pose at its goal2time sample
     (world frame; the base at the solution's X_WB)."""
     t = np.asarray(solution.t, float)
+    placed = solver.scene.at(solution.X_WB)
     out = []
     for g in task.ordered_goals():
         if g.id not in solution.goal2time:
             continue
         k = int(np.argmin(np.abs(t - float(solution.goal2time[g.id]))))
-        out.append((g.X_WG, solver.scene.tcp_pose(solution.X_WB, np.asarray(solution.q[k], float))))
+        out.append((g.X_WG, placed.tcp_pose(np.asarray(solution.q[k], float))))
     return out
 
 

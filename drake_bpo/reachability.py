@@ -198,7 +198,7 @@ def tcp_rigid_geometries(scene) -> list[RigidGeometry]:
     doc), found at the reference configuration q = 0 with the base at the identity."""
     plant, inspector = scene.plant, scene.scene_graph.model_inspector()
     context = scene.plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), np.zeros(scene.num_joints)))
+    plant.SetPositions(context, scene.at(RigidTransform()).full_q(np.zeros(scene.num_joints)))
     tcp_body = scene.robot.tcp_frame.body().index()
     moved = []  # per joint: its axis in W and the bodies it moves
     for j in scene.robot.joints:
@@ -230,7 +230,7 @@ class _Placer:
     def __init__(self, scene, geometries: list[RigidGeometry]):
         self.scene = scene
         self.q0 = np.zeros(scene.num_joints)
-        self.X_TB = scene.tcp_pose(RigidTransform(), self.q0).inverse()  # T -> B at q = 0
+        self.X_TB = scene.at(RigidTransform()).tcp_pose(self.q0).inverse()  # T -> B at q = 0
         self.ids = {g.geometry for g in geometries}
         self.label = {g.geometry: g.label for g in geometries}
 
@@ -239,8 +239,9 @@ class _Placer:
         distance query a pair at -inf."""
         if not self.ids:
             return None
+        placed = self.scene.at(X_WT @ self.X_TB)  # the base that puts the TCP at X_WT (arm at q0)
         try:
-            pairs = self.scene.mesh_distance.pairs(X_WT @ self.X_TB, self.q0, INFLUENCE, robot=self.ids)
+            pairs = self.scene.mesh_distance.pairs(placed, self.q0, INFLUENCE, robot=self.ids)
         except RuntimeError:
             return PairDistance(-math.inf, "", "an obstacle", "env")
         pairs = [p for p in pairs if p.kind != "self"]

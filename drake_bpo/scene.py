@@ -6,10 +6,10 @@ Built once per process and task; a base pose is set per query through the virtua
 Frames: W world, B the robot's base (its first module's ``base`` connector, or a URDF arm's root link),
 T the TCP.
 Configurations: ``q_full`` is the plant's whole position vector (base joints and arm joints);
-``q`` is the arm's joint vector J1..Jn [rad]. :meth:`Scene.full_q` and :meth:`Scene.arm_q` convert.
+``q`` is the arm's joint vector J1..Jn [rad]. :meth:`PlacedScene.full_q` and :meth:`Scene.arm_q` convert.
 One evaluation binds its base pose once: ``scene.at(X_WB)`` is a :class:`PlacedScene`, whose queries
-(collision and edge checks, distances, the TCP pose, gravity torques) take arm configurations only; the
-Scene's own queries take the base pose with each call and ask the placed scene.
+(collision and edge checks, distances, the TCP pose, gravity torques) take arm configurations only. It
+is the scene's one per-pose API: no query of the Scene itself takes a base pose.
 Drake objects do not pickle: each worker process builds its own Scene.
 
 Large scenes. SceneGraph keeps one filtered pair for every two proximity geometries on the same frame
@@ -73,13 +73,13 @@ class SceneOptions:
         margin: the clearance [m] every collision query of the scene demands, robot–obstacle and
             robot–robot (between bodies that are not neighbouring modules): the collision checker's
             environment and self padding, so "collision-free" means "at least this far apart" and
-            :meth:`Scene.min_distance` reports distances less it. 0 checks contact only.
+            :meth:`PlacedScene.min_distance` reports distances less it. 0 checks contact only.
         cull_margin: a scene with a base region leaves out the obstacles farther than this [m] from
             every point the robot's geometry can reach from it; distance queries up to this influence
             distance are exact (the solver's largest is 0.1 m).
         exact_meshes: where the checker finds a configuration too close and a mesh obstacle's convex
-            piece may be why, :meth:`Scene.collision_free`, :meth:`Scene.edge_free` and
-            :meth:`Scene.min_distance` measure the mesh's real triangles instead
+            piece may be why, :meth:`PlacedScene.collision_free`, :meth:`PlacedScene.edge_free` and
+            :meth:`PlacedScene.min_distance` measure the mesh's real triangles instead
             (:class:`drake_bpo.mesh_distance.MeshDistance`, same paddings); the pieces stick out
             beyond the mesh by centimetres.
     """
@@ -106,7 +106,7 @@ class Scene:
         spec: the robot (a module order or a URDF robot); default the study's robot.
         options: collision-checker settings.
         fixed_base: hold the robot at this base pose X_WB (the validator's scene): a query with
-            ``X_WB=None`` places the base there. The base stays on the virtual joints rather than
+            ``scene.at(None)`` places the base there. The base stays on the virtual joints rather than
             welded to the world, because a weld puts the robot's first module in the world's weld
             group, and Drake filters collisions within a weld group: the pedestal would never be
             checked against the obstacles (which are on the world body).
@@ -287,17 +287,10 @@ class Scene:
             return X_WB
         return self.fixed_base if self.fixed_base is not None else RigidTransform()
 
-    def full_q(self, X_WB: RigidTransform | None, q: np.ndarray) -> np.ndarray:
-        """The plant's position vector for base pose X_WB and arm q; ``X_WB=None`` is the scene's
-        ``fixed_base`` (the identity on a scene without one)."""
-        return self.at(X_WB).full_q(q)
-
-    def at(self, X_WB: "Base") -> "PlacedScene":
-        """The scene with its base at X_WB (``None``: the scene's ``fixed_base``, the identity on a scene
-        without one): queries on arm configurations only, for one evaluation. A placed scene of this
-        scene is returned as it is, so a function can take either (:data:`Base`)."""
-        if isinstance(X_WB, PlacedScene) and X_WB.scene is self:
-            return X_WB
+    def at(self, X_WB: RigidTransform | None) -> "PlacedScene":
+        """The scene with its base B at X_WB (world frame W; ``None``: the scene's ``fixed_base``, the
+        identity on a scene without one): the one way to query the scene at a base pose, whose queries
+        take arm configurations only. Bind it once per evaluation, where the base pose enters."""
         return PlacedScene(self, X_WB)
 
     def arm_q(self, q_full: np.ndarray) -> np.ndarray:
@@ -306,16 +299,6 @@ class Scene:
     def plant_context(self, context: Context | None = None) -> Context:
         """The plant's context inside a diagram context (default: the scene's own)."""
         return self.plant.GetMyMutableContextFromRoot(context or self.context)
-
-    # The queries below at a base pose X_WB are those of ``self.at(X_WB)`` (:class:`PlacedScene`),
-    # for callers that hold a base pose rather than a placed scene.
-    def set_configuration(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> Context:
-        """Set base pose and arm q in a diagram context; returns the plant context."""
-        return self.at(X_WB).set_configuration(q, context)
-
-    def tcp_pose(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> RigidTransform:
-        """X_WT: the TCP pose in world at base pose X_WB and arm q."""
-        return self.at(X_WB).tcp_pose(q, context)
 
     @cached_property
     def mesh_distance(self):
@@ -328,24 +311,6 @@ class Scene:
         ``options.exact_meshes``): only when the scene holds mesh pieces."""
         return bool(self.mesh_pieces) and (self.options.exact_meshes if exact is None else exact)
 
-    def collision_free(self, X_WB: RigidTransform | None, q: np.ndarray, exact: bool | None = None) -> bool:
-        """:meth:`PlacedScene.collision_free` at base pose X_WB."""
-        return self.at(X_WB).collision_free(q, exact)
-
-    def edge_free(self, X_WB: RigidTransform | None, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False,
-                  exact: bool | None = None) -> bool:
-        """:meth:`PlacedScene.edge_free` at base pose X_WB."""
-        return self.at(X_WB).edge_free(q_a, q_b, coarse, exact)
-
-    def min_distance(self, X_WB: RigidTransform | None, q: np.ndarray, influence: float = 0.1,
-                     which: str = "all", exact_below: float | None = None) -> float:
-        """:meth:`PlacedScene.min_distance` at base pose X_WB."""
-        return self.at(X_WB).min_distance(q, influence, which, exact_below)
-
-    def gravity_torque(self, X_WB: RigidTransform | None, q: np.ndarray, context: Context | None = None) -> np.ndarray:
-        """Static joint torques [N·m] needed to hold the arm still at q under the task's gravity."""
-        return self.at(X_WB).gravity_torque(q, context)
-
 
 class PlacedScene:
     """A scene with its base at one pose X_WB (world frame), for the queries of one evaluation: each
@@ -354,13 +319,13 @@ class PlacedScene:
 
     Attributes:
         scene: the scene.
-        X_WB: the base pose as given (None: the scene's fixed base).
+        X_WB: the base pose B in W (a given None resolved: the scene's fixed base, else the identity).
     """
 
     def __init__(self, scene: Scene, X_WB: RigidTransform | None):
-        self.scene, self.X_WB = scene, X_WB
+        self.scene, self.X_WB = scene, scene.base_pose(X_WB)
         self._q_base = np.zeros(scene.plant.num_positions())  # the base's coordinates, the arm at 0
-        self._q_base[scene.base_q_index] = scene.base_coordinates(scene.base_pose(X_WB))
+        self._q_base[scene.base_q_index] = scene.base_coordinates(self.X_WB)
 
     @property
     def base_coordinates(self) -> np.ndarray:
@@ -406,7 +371,7 @@ class PlacedScene:
             free = False
         if free or not scene._exact(exact):
             return free
-        return scene.mesh_distance.free(self.X_WB, q, scene.options.margin)
+        return scene.mesh_distance.free(self, q, scene.options.margin)
 
     def edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False, exact: bool | None = None) -> bool:
         """True when the straight joint-space segment q_a → q_b [rad] is collision-free (checked every
@@ -422,7 +387,7 @@ class PlacedScene:
             return free
         opt = scene.options
         step = opt.coarse_edge_step if coarse and opt.coarse_edge_step > opt.edge_step_size else opt.edge_step_size
-        return scene.mesh_distance.edge_too_close(self.X_WB, q_a, q_b, step, opt.margin) is None
+        return scene.mesh_distance.edge_too_close(self, q_a, q_b, step, opt.margin) is None
 
     def _checker_edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool) -> bool:
         """:meth:`edge_free` by the collision checker alone."""
@@ -476,15 +441,11 @@ class PlacedScene:
         """:meth:`min_distance` with the mesh obstacles' triangles instead of their pieces."""
         margin = self.scene.options.margin
         try:
-            pairs = self.scene.mesh_distance.pairs(self.X_WB, q, influence + margin)
+            pairs = self.scene.mesh_distance.pairs(self, q, influence + margin)
         except RuntimeError:
             return -math.inf
         d = [p.distance - margin for p in pairs if which == "all" or p.kind != "self"]
         return min([influence, *d])
-
-
-#: A base pose X_WB (None: the scene's fixed base) or a scene placed at one (:meth:`Scene.at`).
-Base = RigidTransform | PlacedScene | None
 
 
 def _friction():

@@ -13,8 +13,8 @@ The stages follow the study's filter order (its Figure 2); each rejects early wi
                        (``drake_bpo.timing.time_plan``)
 =====================  =========================================================================
 
-Past the reach stage the base pose is bound once, ``scene.at(X_WB)`` (a ``drake_bpo.scene.PlacedScene``):
-the IK, motion and timing stages take that, and their queries arm configurations only.
+Past the base stage the base pose is bound once, ``scene.at(X_WB)`` (a ``drake_bpo.scene.PlacedScene``):
+the reach, IK, motion and timing stages take that, and their queries arm configurations only.
 
 The cost J is the cycle time [s] of the closed tour (the last goal visited → the first → … → the last,
 a dwell at each goal); a failure at any stage costs ``failure_cost``. Where the task leaves the order
@@ -46,7 +46,7 @@ from drake_bpo.kinematics import Kinematics
 from drake_bpo.motion import MotionOptions, MotionPlanner
 from drake_bpo.reachability import Precheck, precheck
 from drake_bpo.robot import Reach, Robot, RobotDescription, robot_spec
-from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
+from drake_bpo.scene import DEFAULT_MARGIN, PlacedScene, Scene, SceneOptions
 from drake_bpo.solution import Solution
 from drake_bpo.space import rotation_to_rotvec
 from drake_bpo.task import Task
@@ -247,8 +247,8 @@ class TaskSolver:
     @cached_property
     def kinematics(self) -> Kinematics:
         """What an optimizer may know of the robot at this task (``drake_bpo.kinematics``): TCP poses,
-        DLS steps, the collision test and :meth:`cheap_reject` as its reach test."""
-        return Kinematics(self.scene, self.goals, self.cheap_reject)
+        DLS steps, the collision test and :meth:`reach_stage` as its reach test."""
+        return Kinematics(self.scene, self.goals, self.reach_stage)
 
     # ---- cheap filters -------------------------------------------------------------------------------
     def reachable(self, X_WB: RigidTransform) -> str:
@@ -260,9 +260,10 @@ class TaskSolver:
                 return f"goal {g.id} out of reach ({np.linalg.norm(X_BG.translation() - self.reach.center):.3f} m from the shoulder)"
         return ""
 
-    def pedestal_free(self, X_WB: RigidTransform) -> bool:
-        """True when the pedestal (the first module, or a URDF's links that no joint moves) is clear of obstacles."""
-        q_full = self.scene.full_q(X_WB, np.zeros(self.scene.num_joints))
+    def pedestal_free(self, placed: PlacedScene) -> bool:
+        """True when the pedestal (the first module, or a URDF's links that no joint moves) is clear of
+        obstacles at the placed scene's base."""
+        q_full = placed.full_q(np.zeros(self.scene.num_joints))
         try:
             clearance = self.scene.checker.CalcRobotClearance(q_full, 0.01)
         except RuntimeError:  # FCL's GJK failed on a touching pair: cannot be shown clear
@@ -274,13 +275,17 @@ class TaskSolver:
         return not any(d[k] < 0 and robot[k] in self._base_bodies and kinds[k] == env for k in range(len(d)))
 
     def cheap_reject(self, X_WB: RigidTransform) -> str:
-        """The reach stage: '' when every goal passes the reach tests from X_WB and the pedestal is
-        clear of obstacles, else the reason (~0.03 ms); every base fails here when the precheck found
-        a goal that no base can reach."""
+        """The reach stage at base pose X_WB (world frame): :meth:`reach_stage` of ``scene.at(X_WB)``."""
+        return self.reach_stage(self.scene.at(X_WB))
+
+    def reach_stage(self, placed: PlacedScene) -> str:
+        """The reach stage: '' when every goal passes the reach tests from the placed scene's base and
+        the pedestal is clear of obstacles, else the reason (~0.03 ms); every base fails here when the
+        precheck found a goal that no base can reach."""
         if self.precheck is not None and not self.precheck.feasible:
             return self.precheck.reason()
-        why = self.reachable(X_WB)
-        if not why and self.task.obstacles and not self.pedestal_free(X_WB):
+        why = self.reachable(placed.X_WB)
+        if not why and self.task.obstacles and not self.pedestal_free(placed):
             why = "the robot's base collides with an obstacle"
         return why
 
@@ -313,13 +318,13 @@ class TaskSolver:
             times["base"] = time.process_time() - t0
             return done("base", "base pose outside the basePlacement box")
         times["base"] = time.process_time() - t0
+        placed = self.scene.at(X_WB)  # the base pose, bound once for the stages below
         t0 = time.process_time()
-        why = self.cheap_reject(X_WB)
+        why = self.reach_stage(placed)
         times["reach"] = time.process_time() - t0
         if why:
             return done("reach", why)
 
-        placed = self.scene.at(X_WB)  # the base pose, bound once for the stages below
         t0 = time.process_time()
         times["ik"] = times["collision_free_ik"] = 0.0
         solutions: list[list[np.ndarray]] = []

@@ -34,7 +34,7 @@ from pydrake.multibody.tree import MultibodyForces
 
 from drake_bpo.errors import DrakeBpoError
 from drake_bpo.robot import robot_spec
-from drake_bpo.scene import DEFAULT_MARGIN, Scene, SceneOptions
+from drake_bpo.scene import DEFAULT_MARGIN, PlacedScene, Scene, SceneOptions
 from drake_bpo.solution import Solution
 from drake_bpo.task import Task
 
@@ -130,13 +130,14 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
 
     _check_limits(rep, t, q, dq, ddq, lim)
     _check_consistency(rep, t, q, dq, ddq, lim)
-    _check_goals(rep, task, scene, solution, t, q, dq)
+    placed = scene.at(X_WB)  # the solution's base pose, bound once for the checks below
+    _check_goals(rep, task, placed, solution, t, q, dq)
     if "tau" in task.joint_limits:
-        _check_torque(rep, scene, t, q, dq, ddq)
+        _check_torque(rep, placed, t, q, dq, ddq)
     jump = step_problem(t, q, lim)
     if jump:  # its motion would take unbounded work to sample, and no motion within the limits makes it
         rep.fail(f"trajectory: {jump}; its motion between the samples is not checked for collisions")
-    _check_collisions(rep, scene, t, q, max_reasons_per_check, between=not jump)
+    _check_collisions(rep, placed, t, q, max_reasons_per_check, between=not jump)
     duration = float(t[-1] - t[0])
     if solution.cost_function == "cyc" and abs(solution.cost - duration) > max(1e-6, 1e-6 * duration):
         rep.fail(f"cost: reported cost {solution.cost:.4f} s differs from the trajectory's duration {duration:.4f} s")
@@ -223,7 +224,7 @@ def _sample_at(t: np.ndarray, time: float) -> int | None:
     return k if abs(t[k] - time) <= TIME_ABS else None
 
 
-def _check_goals(rep, task, scene, solution, t, q, dq) -> None:
+def _check_goals(rep, task, placed: PlacedScene, solution, t, q, dq) -> None:
     goals = task.ordered_goals()
     missing = [g.id for g in goals if g.id not in solution.goal2time]
     if (task.all_goals or task.goal_order) and missing:
@@ -240,7 +241,7 @@ def _check_goals(rep, task, scene, solution, t, q, dq) -> None:
         if k is None:
             rep.fail(f"goal {g.id}: goal2time {tg:.4f} s is not a sample time of the trajectory")
             continue
-        X_WT = scene.tcp_pose(None, q[k])
+        X_WT = placed.tcp_pose(q[k])
         if not g.contains(X_WT):
             errs = g.tolerance.errors(g.X_WG, X_WT)
             shown = ", ".join(f"{name} {val:.4g}" for name, val in errs.items())
@@ -253,14 +254,15 @@ def _check_goals(rep, task, scene, solution, t, q, dq) -> None:
     rep.checked["goals"] = len(times)
 
 
-def _check_torque(rep, scene, t, q, dq, ddq) -> None:
+def _check_torque(rep, placed: PlacedScene, t, q, dq, ddq) -> None:
     """Inverse dynamics torque (M ddq + C dq - tau_g) on every sample within the actuator limits."""
+    scene = placed.scene
     plant = scene.plant
     pc = scene.plant_context()
     forces = MultibodyForces(plant)
     tau_max = scene.limits.tau_max
     for k in range(len(t)):
-        plant.SetPositions(pc, scene.full_q(None, q[k]))
+        plant.SetPositions(pc, placed.full_q(q[k]))
         v = np.zeros(plant.num_velocities())
         a = np.zeros(plant.num_velocities())
         v[scene.arm_v_index], a[scene.arm_v_index] = dq[k], ddq[k]
@@ -275,19 +277,20 @@ def _check_torque(rep, scene, t, q, dq, ddq) -> None:
             return
 
 
-def _check_collisions(rep, scene, t, q, max_reasons: int, between: bool = True) -> None:
+def _check_collisions(rep, placed: PlacedScene, t, q, max_reasons: int, between: bool = True) -> None:
     """The checker (paddings = the scene's margin [m]) at every sample and, with ``between``, along every
     edge; what it rejects is measured pair by pair (:class:`drake_bpo.mesh_distance.MeshDistance`), which
     names the pair and, near a mesh obstacle, decides on the mesh's real triangles. The samples alone
     take work bounded by their number; the edges are left out of a trajectory that jumps."""
+    scene = placed.scene
     try:
-        free = list(scene.checker.CheckConfigsCollisionFree([scene.full_q(None, qk) for qk in q]))
+        free = list(scene.checker.CheckConfigsCollisionFree([placed.full_q(qk) for qk in q]))
     except RuntimeError:  # FCL's GJK failed somewhere: check one by one (failures count as collisions)
-        free = [scene.collision_free(None, qk, exact=False) for qk in q]
+        free = [placed.collision_free(qk, exact=False) for qk in q]
     margin = scene.options.margin
     shown = 0
     for k in (k for k, f in enumerate(free) if not f):
-        hit = _hit(scene.mesh_distance, None, q[k], margin)
+        hit = _hit(placed, q[k], margin)
         if hit is None and scene.mesh_pieces:  # the pieces were too close, the real triangles are not
             free[k] = True
             continue
@@ -302,9 +305,9 @@ def _check_collisions(rep, scene, t, q, max_reasons: int, between: bool = True) 
         if not free[k] or not free[k + 1]:
             continue
         edges += 1
-        if scene.edge_free(None, q[k], q[k + 1], exact=False):
+        if placed.edge_free(q[k], q[k + 1], exact=False):
             continue
-        found = scene.mesh_distance.edge_too_close(None, q[k], q[k + 1], scene.options.edge_step_size, margin)
+        found = scene.mesh_distance.edge_too_close(placed, q[k], q[k + 1], scene.options.edge_step_size, margin)
         if found is None and scene.mesh_pieces:  # near a mesh: free on the real triangles
             continue
         s, hit = found if found is not None else (0.5, "too close between the check points")
@@ -315,11 +318,11 @@ def _check_collisions(rep, scene, t, q, max_reasons: int, between: bool = True) 
     rep.checked["edges"] = edges
 
 
-def _hit(exact, X_WB, q, margin: float):
-    """The closest pair that breaks the margin at q (:meth:`MeshDistance.too_close`), None when none
-    does, or the string "a distance query failed"."""
+def _hit(placed: PlacedScene, q, margin: float):
+    """The closest pair that breaks the margin [m] at arm q [rad] on the placed base
+    (:meth:`MeshDistance.too_close`), None when none does, or the string "a distance query failed"."""
     try:
-        return exact.too_close(X_WB, q, margin)
+        return placed.scene.mesh_distance.too_close(placed, q, margin)
     except RuntimeError:
         return "a distance query failed"
 

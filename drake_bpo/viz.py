@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from pydrake.math import RigidTransform
 
     from drake_bpo.robot import RobotDescription
-    from drake_bpo.scene import Scene
+    from drake_bpo.scene import PlacedScene, Scene
     from drake_bpo.solution import Solution
     from drake_bpo.task import Task
 
@@ -208,13 +208,14 @@ class Viewer:
         (default all zero: upright). Stops a solution's animation and removes its TCP path."""
         X_WB = as_pose(X_WB)
         scene = self._scene(self._spec)
+        placed = scene.at(X_WB)
         q = np.zeros(scene.num_joints) if q is None else np.asarray(q, dtype=float).ravel()
         if q.size != scene.num_joints or not np.isfinite(q).all():
             raise InputError("q", "", f"expected {scene.num_joints} finite joint angles [rad], got {q.tolist()}")
         self._clear_animation()
         self.meshcat.Delete(PATHS["tcp_path"])
         self._draw_robot(scene)
-        self._set_robot(scene, X_WB, q)
+        self._set_robot(placed, q)
 
     def show_solution(self, solution: Solution, *, file: str | Path = "<solution>") -> None:
         """Draw the robot at the solution's base pose, its trajectory as an animation (Meshcat's
@@ -238,13 +239,14 @@ class Viewer:
         self._spec = spec
         self._clear_animation()
         self._draw_robot(scene)
+        placed = scene.at(solution.X_WB)
         t = solution.t - solution.t[0]
         idx = self._frame_indices(t)
         mc = self.meshcat
         mc.StartRecording(frames_per_second=self.frames_per_second, set_visualizations_while_recording=False)
         try:
             for i in idx:
-                self._set_robot(scene, solution.X_WB, solution.q[i], time_in_recording=float(t[i]))
+                self._set_robot(placed, solution.q[i], time_in_recording=float(t[i]))
         finally:
             mc.StopRecording()
         animation = mc.get_mutable_recording()
@@ -253,7 +255,7 @@ class Viewer:
         animation.set_autoplay(True)
         mc.PublishRecording()
         self._animated = True
-        self._set_robot(scene, solution.X_WB, solution.q[0])  # the pose shown before the animation plays
+        self._set_robot(placed, solution.q[0])  # the pose shown before the animation plays
         p_WT = self.tcp_positions(solution)
         mc.SetLine(PATHS["tcp_path"], p_WT, line_width=3.0, rgba=_rgba(TCP_PATH_COLOR))
 
@@ -268,10 +270,11 @@ class Viewer:
 
         X_WB = as_pose(X_WB)
         scene = self._scene(self._spec)
+        placed = scene.at(X_WB)
         path = f"{PATHS['ghost_bases']}/{_name(label)}"
         self.meshcat.Delete(path)
         plant, inspector = scene.plant, scene.scene_graph.model_inspector()
-        pc = scene.set_configuration(X_WB, np.zeros(scene.num_joints))
+        pc = placed.set_configuration(np.zeros(scene.num_joints))
         top = 0.0  # m: the highest point of the module above B, where the pin starts
         for bi in plant.GetBodyIndices(scene.robot.instances[0]):
             frame_id = plant.GetBodyFrameIdIfExists(bi)
@@ -293,8 +296,8 @@ class Viewer:
 
     def tcp_positions(self, solution: Solution) -> np.ndarray:
         """p_WT [m] at every sample of the solution, shape (3, N)."""
-        scene = self._scene(self._robot_of(solution))
-        return np.array([scene.tcp_pose(solution.X_WB, q).translation() for q in solution.q]).T
+        placed = self._scene(self._robot_of(solution)).at(solution.X_WB)
+        return np.array([placed.tcp_pose(q).translation() for q in solution.q]).T
 
     def static_html(self, path: str | Path) -> Path:
         """Write what is shown (the animation included) as one self-contained HTML page; returns the path.
@@ -421,12 +424,12 @@ class Viewer:
                 self._body_paths.append((body, path))
         self._robot_drawn = scene.spec.key
 
-    def _set_robot(self, scene: Scene, X_WB: RigidTransform, q: np.ndarray,
-                   time_in_recording: float | None = None) -> None:
-        """Pose every drawn body for base pose X_WB and arm q (recorded at ``time_in_recording`` [s])."""
-        pc = scene.set_configuration(X_WB, q)
+    def _set_robot(self, placed: PlacedScene, q: np.ndarray, time_in_recording: float | None = None) -> None:
+        """Pose every drawn body for the placed scene's base and arm q [rad] (recorded at
+        ``time_in_recording`` [s])."""
+        pc = placed.set_configuration(q)
         for body, path in self._body_paths:
-            X_WBody = scene.plant.EvalBodyPoseInWorld(pc, body)
+            X_WBody = placed.scene.plant.EvalBodyPoseInWorld(pc, body)
             if time_in_recording is None:
                 self.meshcat.SetTransform(path, X_WBody)
             else:

@@ -27,6 +27,7 @@ as it scores any base pose: its cost does not depend on who proposed it (``drake
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -36,6 +37,9 @@ from drake_bpo.ik import IKOptions, angular_distance
 from drake_bpo.optimizers.base import Optimizer, register
 from drake_bpo.optimizers.schema import Param, Tune
 from drake_bpo.robot import sample_configuration
+
+if TYPE_CHECKING:
+    from drake_bpo.scene import PlacedScene
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
 DISTINCT = IKOptions.distinct  # screen postures are distinct as the solver's IK counts them [rad] modulo 2π
@@ -127,8 +131,9 @@ class AdamSGD(Optimizer):
         self.converged = 0
 
     # ---- IK inner loop -------------------------------------------------------------------------------
-    def ik_steps(self, X_WB: RigidTransform, goal, q: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
-        """Damped-least-squares IK steps toward goal.X_WG; returns (q, within tolerance).
+    def ik_steps(self, placed: PlacedScene, goal, q: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
+        """Damped-least-squares IK steps toward goal.X_WG at the placed base (``kinematics.at(X_WB)``);
+        returns (q, within tolerance).
 
         Each step is scaled down so that no joint moves more than ``max_ik_step`` rad: from a random
         start, full DLS steps overshoot and cycle (measured at reachable bases of the tuning tasks:
@@ -137,15 +142,16 @@ class AdamSGD(Optimizer):
         damping, max_step = self.params["damping"], self.params["max_ik_step"]
         tol = goal.tolerance
         for _ in range(int(steps)):
-            q_next, X_WT, _ = self.kinematics.dls_step(X_WB, q, goal.X_WG, damping, max_step)
+            q_next, X_WT, _ = self.kinematics.dls_step(placed, q, goal.X_WG, damping, max_step)
             if tol.contains(goal.X_WG, X_WT):
                 return q, True
             q = q_next
-        return q, bool(tol.contains(goal.X_WG, self.kinematics.tcp_pose(X_WB, q)))
+        return q, bool(tol.contains(goal.X_WG, self.kinematics.tcp_pose(placed, q)))
 
-    def postures(self, X_WB: RigidTransform, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
-        """Per goal, the descent's configuration and up to ``extra_postures`` more reached by DLS from
-        random starts (distinct as the solver's IK counts it, 0.3 rad by default). With
+    def postures(self, placed: PlacedScene, qs: list[np.ndarray]) -> list[list[np.ndarray]] | None:
+        """Per goal at the placed base (``kinematics.at(X_WB)``), the descent's configuration and up to
+        ``extra_postures`` more reached by DLS from random starts (distinct as the solver's IK counts
+        it, 0.3 rad by default). With
         ``screen_collisions``, only collision-free ones are kept (checker paddings, ~0.08 ms a check),
         and None says some goal has none: the solver's collision-free IK would most likely fail there
         too, at ~0.3 s."""
@@ -155,12 +161,12 @@ class AdamSGD(Optimizer):
         for i, goal in enumerate(kin.goals):
             found = [qs[i].copy()]
             for _ in range(int(self.params["extra_postures"])):
-                q, ok = self.ik_steps(X_WB, goal, sample_configuration(self.rng, kin.q_lower, kin.q_upper),
+                q, ok = self.ik_steps(placed, goal, sample_configuration(self.rng, kin.q_lower, kin.q_upper),
                                           self.params["local_ik_iter"])
                 if ok and all(angular_distance(q, s) > DISTINCT for s in found):
                     found.append(q)
             if screen:
-                found = [q for q in found if kin.collision_free(X_WB, q)]
+                found = [q for q in found if kin.collision_free(placed, q)]
                 if not found:
                     return None
             out.append(found)
@@ -179,14 +185,14 @@ class AdamSGD(Optimizer):
         b1, b2, lr, eps = p["beta1"], p["beta2"], p["lr"], p["eps"]
         self.descents += 1
         for t in range(1, int(p["local_opt_steps"]) + 1):
-            X_WB = space.to_pose(x)
+            placed = kin.at(space.to_pose(x))
             grad = np.zeros(space.dim)
             all_ok = True
             for i, goal in enumerate(kin.goals):
-                qs[i], ok = self.ik_steps(X_WB, goal, qs[i], p["local_ik_iter"])
+                qs[i], ok = self.ik_steps(placed, goal, qs[i], p["local_ik_iter"])
                 all_ok &= ok
                 if not ok:
-                    _, g = delta_and_gradient(space, x, kin.tcp_in_base(X_WB, qs[i]), goal.X_WG)
+                    _, g = delta_and_gradient(space, x, kin.tcp_in_base(placed, qs[i]), goal.X_WG)
                     grad += g
             if all_ok:
                 self.converged += 1
@@ -203,8 +209,8 @@ class AdamSGD(Optimizer):
         """A uniform sample of the space, preferring one from which every goal is within reach."""
         x = self.space.sample(self.rng)
         for _ in range(int(self.params["start_tries"]) - 1):
-            X_WB = self.space.to_pose(x)
-            if not self.kinematics.reach_test(X_WB):
+            kin = self.kinematics
+            if not kin.reach_test(kin.at(self.space.to_pose(x))):
                 break
             x = self.space.sample(self.rng)
         return x
@@ -218,7 +224,7 @@ class AdamSGD(Optimizer):
             x, qs = self.descend()
             if qs is None:
                 continue
-            if self.postures(self.space.to_pose(x), qs) is None:
+            if self.postures(self.kinematics.at(self.space.to_pose(x)), qs) is None:
                 continue
             return x
         return x
