@@ -128,14 +128,15 @@ def part_complete(args) -> list[dict]:
             lo, hi = np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi)
             rng = np.random.default_rng(int(path.stem))
             for b, (X_WB, _) in enumerate(bases):
+                placed = solver.scene.at(X_WB)
                 for i in range(len(solver.goals)):
                     t0 = time.process_time()
-                    found, solves = ik.postures(i, X_WB)
+                    found, solves = ik.postures(i, placed)
                     cpu = time.process_time() - t0
                     prog = ik._program(i, False)
                     long: list[np.ndarray] = []
                     for q0 in rng.uniform(lo, hi, (150, len(lo))):
-                        q = prog.solve(X_WB, q0)
+                        q = prog.solve(placed, q0)
                         if q is not None and not any(angular_distance(q, p) < ik.options.distinct for p in long):
                             long.append(q)
                     missed = sum(not any(angular_distance(q, p) < ik.options.distinct for p in found) for q in long)

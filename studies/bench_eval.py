@@ -176,19 +176,19 @@ def part_postures(args) -> list[dict]:
             rng = np.random.default_rng(int(path.stem))
             bases = 0
             for p in reachable_bases(path, 40, seed=int(path.stem)):
-                X_WB = RigidTransform(np.asarray(p))
+                placed = solver.scene.at(RigidTransform(np.asarray(p)))
                 if bases == 2:
                     break
-                if not all(ik.solve_goal(i, X_WB).solutions for i in range(len(solver.goals))):
+                if not all(ik.solve_goal(i, placed).solutions for i in range(len(solver.goals))):
                     continue
                 bases += 1
                 for i in range(len(solver.goals)):
-                    closed = ik.postures(i, X_WB)[0]
-                    flips = numerical.postures(i, X_WB)[0]
+                    closed = ik.postures(i, placed)[0]
+                    flips = numerical.postures(i, placed)[0]
                     prog = ik._program(i, False)
                     long: list[np.ndarray] = []
                     for q0 in rng.uniform(*one_turn(lim.q_lower, lim.q_upper), (args.starts, len(lim.q_lower))):
-                        q = prog.solve(X_WB, q0)
+                        q = prog.solve(placed, q0)
                         if q is not None and not any(angular_distance(q, x) < ik.options.distinct for x in long):
                             long.append(q)
 

@@ -131,19 +131,20 @@ def _check_times(task_file: Path, configs: int, rng) -> dict[str, float]:
                for _ in range(configs)]
     _ = (plain.checker, exact.checker, exact.mesh_distance)  # built outside the timings
     t0 = time.process_time()
-    checked = [plain.collision_free(X, q) for X, q in samples]
+    checked = [plain.at(X).collision_free(q) for X, q in samples]
     t_checker = time.process_time() - t0
     t0 = time.process_time()
     for X, q in samples:
-        exact.mesh_distance.clearance(X, q, 0.1)
+        exact.mesh_distance.clearance(exact.at(X), q, 0.1)
     t_clear = time.process_time() - t0
     t0 = time.process_time()
-    decided = [exact.collision_free(X, q) for X, q in samples]
+    decided = [exact.at(X).collision_free(q) for X, q in samples]
     t_exact = time.process_time() - t0
     rejected = [k for k, f in enumerate(checked) if not f]
     t0 = time.process_time()
     for k in rejected:
-        exact.mesh_distance.free(*samples[k], base.env_padding, base.self_padding)
+        X, q = samples[k]
+        exact.mesh_distance.free(exact.at(X), q, base.env_padding, base.self_padding)
     t_fallback = time.process_time() - t0
     return {"checker": 1e3 * t_checker / configs, "clearance": 1e3 * t_clear / configs,
             "with_exact": 1e3 * t_exact / configs,

@@ -110,7 +110,7 @@ def child(task_path: Path, base: list[float], checks: int) -> dict:
     qs = [rng.uniform(np.maximum(scene.limits.q_lower, -np.pi), np.minimum(scene.limits.q_upper, np.pi))
           for _ in range(checks)]
     t0 = time.perf_counter()
-    free = sum(scene.collision_free(X_WB, q) for q in qs)
+    free = sum(scene.at(X_WB).collision_free(q) for q in qs)
     t_check = (time.perf_counter() - t0) / max(checks, 1)
     shapes = sum(len(o.shapes) for o in task.obstacles)
     return {"obstacles": len(task.obstacles), "kept": getattr(scene, "obstacles_kept", shapes),

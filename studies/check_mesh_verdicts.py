@@ -53,7 +53,7 @@ def clearance(md, X_WB, qs, influence: float = 0.5) -> float:
 def pieces_clearance(scene, X_WB, qs, influence: float = 0.5) -> float:
     """Smallest distance [m] the collision checker reports between the robot and the obstacles (the
     mesh as its convex pieces)."""
-    return min(scene.min_distance(X_WB, q, influence=influence, which="env") for q in qs)
+    return min(scene.at(X_WB).min_distance(q, influence=influence, which="env") for q in qs)
 
 
 def shifted(X_WB, u: np.ndarray, s: float):

@@ -77,7 +77,7 @@ def verify(task: dict, collision_free: bool = True, restarts: int = 30) -> list[
         scene = Scene(task_from_dict(task), fixed_base=X_WB)
         ik = GoalIK(scene, IKOptions(starts=restarts))
         for i, goal in enumerate(ik.goals):
-            res = ik.solve_goal(i, None)
+            res = ik.solve_goal(i, scene.at(None))
             if not res.solutions:
                 problems.append(f"{goal.id}: {res.reason}")
         return problems

@@ -143,7 +143,7 @@ def first_tour_edges(solver, X_WB, solutions) -> str:
         return "no tour"
     out = []
     for a, i, b, j in tour.edges():
-        free = scene.edge_free(X_WB, graph.nodes[a][i], graph.nodes[b][j])
+        free = scene.at(X_WB).edge_free(graph.nodes[a][i], graph.nodes[b][j])
         out.append(f"{a}->{b} {'free' if free else 'COLLIDES'}")
     return f"bound {tour.cost:.2f} s: " + ", ".join(out)
 

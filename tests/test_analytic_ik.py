@@ -104,9 +104,10 @@ def test_an_arm_without_a_closed_form_keeps_the_numerical_search(tmp_path):
     task_file.write_text(json.dumps(box_task_dict([((2.0, 2.0, 2.0), (0.1, 0.1, 0.1))], [goal], base_box=0.01)))
     solver = TaskSolver(load_task(task_file), spec)
     assert solver.ik.closed_form is None
-    found, solves = solver.ik.postures(0, RigidTransform())
+    placed = solver.scene.at(RigidTransform())
+    found, solves = solver.ik.postures(0, placed)
     assert found and solves >= 1
-    assert all(solver.goals[0].contains(solver.scene.tcp_pose(RigidTransform(), q)) for q in found)
+    assert all(solver.goals[0].contains(placed.tcp_pose(q)) for q in found)
 
 
 def test_a_rotated_base_gets_the_same_postures_as_its_goal_pose_in_the_base_frame(robot, tmp_path):
@@ -119,11 +120,12 @@ def test_a_rotated_base_gets_the_same_postures_as_its_goal_pose_in_the_base_fram
     task_file.write_text(json.dumps(box_task_dict([((2.0, 2.0, 2.0), (0.1, 0.1, 0.1))],
                                                   [X_WG.GetAsMatrix4().tolist()], base_box=0.2)))
     solver = TaskSolver(load_task(task_file))
-    found, solves = solver.ik.postures(0, X_WB)
+    placed = solver.scene.at(X_WB)
+    found, solves = solver.ik.postures(0, placed)
     assert solves == 0 and found
     assert min(angular_distance(q0, q) for q in found) < 1e-6
     for q in found:
-        assert np.abs(solver.scene.tcp_pose(X_WB, q).GetAsMatrix4() - X_WG.GetAsMatrix4()).max() < 1e-9
+        assert np.abs(placed.tcp_pose(q).GetAsMatrix4() - X_WG.GetAsMatrix4()).max() < 1e-9
 
 
 def test_closed_form_of_a_plant_without_six_joints_is_none(robot):

@@ -437,5 +437,5 @@ def test_bundled_goals_have_collision_free_ik_at_the_hidden_base():
         scene = Scene(load_task(path), fixed_base=RigidTransform(hidden_base(path)))
         ik = GoalIK(scene, IKOptions(starts=30))
         for i, goal in enumerate(ik.goals):
-            res = ik.solve_goal(i, None)
+            res = ik.solve_goal(i, scene.at(None))
             assert res.solutions, f"{name} {goal.id}: {res.reason}"

@@ -31,13 +31,14 @@ def test_solutions_are_distinct_clear_and_inside_the_tolerance(feasible, analyti
     ik = solver.ik if analytic else GoalIK(solver.scene, IKOptions(analytic=False))
     assert (ik.closed_form is not None) == analytic
     apart = SAME_POSTURE if analytic else ik.options.distinct
+    placed = solver.scene.at(X_WB)
     for i, goal in enumerate(solver.goals):
-        r = ik.solve_goal(i, X_WB)
+        r = ik.solve_goal(i, placed)
         assert r.solutions and r.postures >= len(r.solutions)
         assert (r.attempts == 0) if analytic else (r.attempts >= 1)
         for k, q in enumerate(r.solutions):
-            assert goal.contains(solver.scene.tcp_pose(X_WB, q))
-            assert ik.accepts(i, X_WB, q) and ik.check(X_WB, q)[0] is Verdict.OK
+            assert goal.contains(placed.tcp_pose(q))
+            assert ik.accepts(i, placed, q) and ik.check(placed, q)[0] is Verdict.OK
             assert np.all(np.abs(q) <= np.pi + 1e-9)  # wrapped near 0 (the limits are ±2π)
             assert all(angular_distance(q, p) >= apart for p in r.solutions[:k])
 
@@ -48,10 +49,11 @@ def test_the_closed_form_finds_every_posture_the_numerical_search_finds(feasible
     form has at least as many."""
     solver, X_WB, _ = feasible
     numerical = GoalIK(solver.scene, IKOptions(analytic=False))
+    placed = solver.scene.at(X_WB)
     for i in range(len(solver.goals)):
-        closed, solves = solver.ik.postures(i, X_WB)
+        closed, solves = solver.ik.postures(i, placed)
         assert solves == 0
-        flips = numerical.postures(i, X_WB)[0]
+        flips = numerical.postures(i, placed)[0]
         assert len(closed) >= len(flips) >= 1
         for q in flips:
             assert min(angular_distance(q, c) for c in closed) < 0.05
@@ -60,11 +62,11 @@ def test_the_closed_form_finds_every_posture_the_numerical_search_finds(feasible
 def test_the_postures_do_not_depend_on_what_was_solved_before(feasible):
     solver, X_WB, _ = feasible
     ik = solver.ik
-    first = [ik.postures(i, X_WB)[0] for i in range(len(solver.goals))]
-    ik.postures(0, RigidTransform(X_WB.translation() + [0.05, -0.03, 0.02]))  # some other history
+    first = [ik.postures(i, solver.scene.at(X_WB))[0] for i in range(len(solver.goals))]
+    ik.postures(0, solver.scene.at(RigidTransform(X_WB.translation() + [0.05, -0.03, 0.02])))  # some other history
     fresh = TaskSolver(solver.task).ik
     for i in range(len(solver.goals)):
-        again, other = ik.postures(i, X_WB)[0], fresh.postures(i, X_WB)[0]
+        again, other = ik.postures(i, solver.scene.at(X_WB))[0], fresh.postures(i, fresh.scene.at(X_WB))[0]
         assert len(again) == len(other) == len(first[i])
         for a, b, c in zip(first[i], again, other):
             np.testing.assert_array_equal(a, b)
@@ -83,13 +85,14 @@ def assert_no_posture_missed(solver, X_WB) -> None:
     ik = solver.ik
     lim = solver.scene.limits
     rng = np.random.default_rng(7)
+    placed = solver.scene.at(X_WB)
     for i in range(len(solver.goals)):
-        found, solves = ik.postures(i, X_WB)
+        found, solves = ik.postures(i, placed)
         assert found and solves <= ik.options.starts + ik.options.flip_solves
         prog = ik._program(i, False)
         long: list[np.ndarray] = []
         for q0 in rng.uniform(*one_turn(lim.q_lower, lim.q_upper), (60, 6)):
-            q = prog.solve(X_WB, q0)
+            q = prog.solve(placed, q0)
             if q is not None and not any(angular_distance(q, p) < ik.options.distinct for p in long):
                 long.append(q)
         missed = [q for q in long if not any(angular_distance(q, p) < ik.options.distinct for p in found)]

@@ -66,14 +66,14 @@ def setup(tmp_path_factory):
     (root / "test/no_pipe.json").write_text(json.dumps(free))
     scene = Scene(load_task(root / "test/no_pipe.json"), fixed_base=RigidTransform())
     q0 = np.zeros(scene.num_joints)
-    scene.set_configuration(None, q0)
+    scene.at(None).set_configuration(q0)
     query = scene.scene_graph.get_query_output_port().Eval(scene.scene_graph.GetMyContextFromRoot(scene.context))
     inspector = scene.scene_graph.model_inspector()
     arm = [g for b in scene.robot.bodies_per_module[3] for g in scene.plant.GetCollisionGeometriesForBody(b)]
     capsule = max(arm, key=lambda g: inspector.GetShape(g).length())
     r_in = inspector.GetShape(capsule).radius() + CLEARANCE
     half_pipe(r_in, 0.5, 0.3).export(root / "assets/pipe.stl")
-    X_WT = scene.tcp_pose(None, q0)
+    X_WT = scene.at(None).tcp_pose(q0)
     free["goals"] = [{**free["goals"][0], "goalPose": {**free["goals"][0]["goalPose"],
                                                      "nominal": X_WT.GetAsMatrix4().tolist()}}]
     return root, free, query.GetPoseInWorld(capsule), q0
@@ -110,14 +110,14 @@ def still_solution(task, q0) -> Solution:
 def test_exact_clearance_is_the_real_triangles_distance_where_the_pieces_stick_out(setup):
     q0 = setup[3]
     scene = Scene(pipe_task(setup), options=SceneOptions(exact_meshes=False), fixed_base=RigidTransform())
-    pieces = scene.min_distance(None, q0, influence=0.1)  # the checker: convex pieces
+    pieces = scene.at(None).min_distance(q0, influence=0.1)  # the checker: convex pieces
     assert pieces < 0.01, f"the test's premise: the pieces reach within 1 cm of the arm, got {pieces:.4f} m"
-    closest = scene.mesh_distance.closest(None, q0, influence=0.1)
+    closest = scene.mesh_distance.closest(scene.at(None), q0, influence=0.1)
     assert closest.kind == "mesh" and closest.body == UPPER_ARM and closest.other == "obstacle 'pipe'"
     assert closest.distance == pytest.approx(CLEARANCE, abs=2e-4)
-    assert scene.mesh_distance.clearance(None, q0, 0.1) == pytest.approx(CLEARANCE, abs=2e-4)
-    assert scene.mesh_distance.free(None, q0, margin=0.01)
-    assert not scene.mesh_distance.free(None, q0, margin=0.02)
+    assert scene.mesh_distance.clearance(scene.at(None), q0, 0.1) == pytest.approx(CLEARANCE, abs=2e-4)
+    assert scene.mesh_distance.free(scene.at(None), q0, margin=0.01)
+    assert not scene.mesh_distance.free(scene.at(None), q0, margin=0.02)
 
 
 def test_a_body_wholly_inside_a_closed_mesh_penetrates_it(setup):
@@ -129,7 +129,7 @@ def test_a_body_wholly_inside_a_closed_mesh_penetrates_it(setup):
     scene = Scene(load_task(root / "test/no_pipe.json"), fixed_base=RigidTransform())
     gripper = scene.robot.bodies_per_module[-1]
     label = f"{scene.plant.GetModelInstanceName(gripper[0].model_instance())}::{gripper[0].name()}"
-    scene.set_configuration(None, q0)
+    scene.at(None).set_configuration(q0)
     query = scene.scene_graph.get_query_output_port().Eval(scene.scene_graph.GetMyContextFromRoot(scene.context))
     centres = np.array([query.GetPoseInWorld(g).translation() for b in gripper
                         for g in scene.plant.GetCollisionGeometriesForBody(b)])
@@ -142,9 +142,9 @@ def test_a_body_wholly_inside_a_closed_mesh_penetrates_it(setup):
          "pose": RigidTransform(centre).GetAsMatrix4().tolist()}]}]
     (root / "test/cube.json").write_text(json.dumps(data))
     scene = Scene(load_task(root / "test/cube.json"), fixed_base=RigidTransform())
-    inside = [p for p in scene.mesh_distance.pairs(None, q0, 0.1) if p.body == label]
+    inside = [p for p in scene.mesh_distance.pairs(scene.at(None), q0, 0.1) if p.body == label]
     assert inside and all(p.kind == "mesh" and p.distance < 0 for p in inside), inside
-    assert not scene.mesh_distance.free(None, q0)
+    assert not scene.mesh_distance.free(scene.at(None), q0)
 
 
 def test_validator_with_margin_accepts_a_clearance_the_pieces_reject(setup):
@@ -171,21 +171,21 @@ def test_scene_option_decides_rejected_configurations_and_edges_on_the_triangles
     task = pipe_task(setup)
     checker_only = Scene(task, options=SceneOptions(exact_meshes=False), fixed_base=RigidTransform())
     exact = Scene(task, options=SceneOptions(exact_meshes=True), fixed_base=RigidTransform())
-    assert not checker_only.collision_free(None, q0)
-    assert exact.collision_free(None, q0)
-    assert exact.min_distance(None, q0, 0.1) == pytest.approx(CLEARANCE, abs=2e-4)
+    assert not checker_only.at(None).collision_free(q0)
+    assert exact.at(None).collision_free(q0)
+    assert exact.at(None).min_distance(q0, 0.1) == pytest.approx(CLEARANCE, abs=2e-4)
     # J1 turns the arm (0.16 m off the J1 axis) about the pipe's axis' neighbour: one way towards the
     # wall. Find the direction in which the exact clearance drops, then an edge into the wall.
     q_plus, q_minus = q0.copy(), q0.copy()
     q_plus[0], q_minus[0] = 0.03, -0.03
-    towards = q_plus if (exact.mesh_distance.clearance(None, q_plus, 0.1)
-                         < exact.mesh_distance.clearance(None, q_minus, 0.1)) else q_minus
+    towards = q_plus if (exact.mesh_distance.clearance(exact.at(None), q_plus, 0.1)
+                         < exact.mesh_distance.clearance(exact.at(None), q_minus, 0.1)) else q_minus
     near = q0 + 0.5 * (towards - q0)  # ~2.4 mm towards the wall: still clear
     into = q0 + 6.0 * (towards - q0)  # ~29 mm: through the wall
-    assert 0.0 < exact.mesh_distance.clearance(None, near, 0.1) < CLEARANCE
-    assert exact.mesh_distance.clearance(None, into, 0.1) < 0.0
-    assert not checker_only.edge_free(None, q0, near)
-    assert exact.edge_free(None, q0, near) and exact.edge_free(None, q0, near, coarse=True)
-    assert not exact.edge_free(None, q0, into) and not exact.collision_free(None, into)
-    s, hit = exact.mesh_distance.edge_too_close(None, q0, into, step=0.01)
+    assert 0.0 < exact.mesh_distance.clearance(exact.at(None), near, 0.1) < CLEARANCE
+    assert exact.mesh_distance.clearance(exact.at(None), into, 0.1) < 0.0
+    assert not checker_only.at(None).edge_free(q0, near)
+    assert exact.at(None).edge_free(q0, near) and exact.at(None).edge_free(q0, near, coarse=True)
+    assert not exact.at(None).edge_free(q0, into) and not exact.at(None).collision_free(into)
+    s, hit = exact.mesh_distance.edge_too_close(exact.at(None), q0, into, step=0.01)
     assert 0.0 < s < 1.0 and hit.body == UPPER_ARM and hit.distance < 0.0

@@ -43,9 +43,9 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
     for _ in range(150):
         qa = sols[rng.integers(len(sols))][0]
         qb = rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi))
-        full = bool(scene.checker.CheckEdgeCollisionFree(scene.full_q(X_WB, qa), scene.full_q(X_WB, qb)))
-        assert scene.edge_free(X_WB, qa, qb) == full
-        if not scene.edge_free(X_WB, qa, qb, coarse=True):
+        full = bool(scene.checker.CheckEdgeCollisionFree(scene.at(X_WB).full_q(qa), scene.at(X_WB).full_q(qb)))
+        assert scene.at(X_WB).edge_free(qa, qb) == full
+        if not scene.at(X_WB).edge_free(qa, qb, coarse=True):
             assert not full  # the screen rejects only edges that do collide
         verdicts.append(full)
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of edges were exercised
@@ -56,14 +56,14 @@ def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example
     scene, planner = solver.scene, solver.motion
     X_WB, sols = feasible_ik(solver, np.random.default_rng(1))
     q = sols[0][0]
-    X_WT = scene.tcp_pose(X_WB, q)
+    X_WT = scene.at(X_WB).tcp_pose(q)
     offset = -0.1 * X_WT.rotation().matrix()[:, 2]  # 10 cm back along the tool axis
     r = planner.retract(scene.at(X_WB), q, offset)
-    X_WR = scene.tcp_pose(X_WB, r)
+    X_WR = scene.at(X_WB).tcp_pose(r)
     assert np.linalg.norm(X_WR.translation() - (X_WT.translation() + offset)) < 2e-3
     assert (X_WT.rotation().inverse() @ X_WR.rotation()).ToAngleAxis().angle() < 0.01
     for c in planner.retracts(scene.at(X_WB), q):
-        assert scene.collision_free(X_WB, c)
+        assert scene.at(X_WB).collision_free(c)
 
 
 def test_the_strategies_run_in_order_and_one_runs_alone(example):
@@ -214,10 +214,10 @@ def test_a_configuration_fcl_cannot_check_counts_as_colliding(first_wrist):
     q = np.array([-0.003073268528345441, -2.7518763314243744, -3.1513655080870695, -4.063095897942297,
                   -1.0789345831173023, -1.1536015413973186])
     with pytest.raises(RuntimeError):  # the reproducer still reproduces
-        scene.checker.CheckConfigCollisionFree(scene.full_q(X_WB, q))
-    assert scene.collision_free(X_WB, q) is False
-    assert scene.min_distance(X_WB, q) == -np.inf
-    assert scene.edge_free(X_WB, q, q + 0.01) is False
+        scene.checker.CheckConfigCollisionFree(scene.at(X_WB).full_q(q))
+    assert scene.at(X_WB).collision_free(q) is False
+    assert scene.at(X_WB).min_distance(q) == -np.inf
+    assert scene.at(X_WB).edge_free(q, q + 0.01) is False
 
 
 #: A base of task 66 where the cascade finds no motion under the 12 mm planning margin: the 38th

@@ -46,7 +46,7 @@ def _poses_in_tcp(scene, q):
     """Every robot collision geometry's pose in the TCP frame at arm q (base at the identity)."""
     plant, inspector = scene.plant, scene.scene_graph.model_inspector()
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, scene.full_q(RigidTransform(), q))
+    plant.SetPositions(context, scene.at(RigidTransform()).full_q(q))
     X_TW = scene.robot.tcp_frame.CalcPoseInWorld(context).inverse()
     out = {}
     for bodies in scene.robot.bodies_per_module:

@@ -64,7 +64,7 @@ def _robustness(solver, result, seed: int) -> dict:
         moved = solver.evaluate(X_WB)
         if moved.success:
             costs.append(moved.cost)
-        survived += all(solver.scene.collision_free(X_WB, q) for q in result.trajectory.q)
+        survived += all(solver.scene.at(X_WB).collision_free(q) for q in result.trajectory.q)
     return {"samples": ERROR_SAMPLES, "position_error_m": POSITION_ERROR, "angle_error_deg": ANGLE_ERROR,
             "seed": seed, "feasible": len(costs), "feasible_share": len(costs) / ERROR_SAMPLES,
             "cost_median_s": float(np.median(costs)) if costs else None,

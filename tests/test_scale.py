@@ -48,9 +48,9 @@ def test_a_scene_of_300_boxes_builds_and_answers_a_collision_query(scenes):
     # The cube's near face is 0.17 m from the pedestal (see test_scene): clear in the candle pose,
     # hit when the base moves 0.2 m toward it.
     for scene in scenes:
-        assert scene.min_distance(RigidTransform(), np.zeros(6), influence=0.5, which="env") == pytest.approx(0.17, abs=1e-6)
-        assert scene.collision_free(RigidTransform(), np.zeros(6))
-        assert not scene.collision_free(RigidTransform([0.2, 0.0, 0.0]), np.zeros(6))
+        assert scene.at(RigidTransform()).min_distance(np.zeros(6), influence=0.5, which="env") == pytest.approx(0.17, abs=1e-6)
+        assert scene.at(RigidTransform()).collision_free(np.zeros(6))
+        assert not scene.at(RigidTransform([0.2, 0.0, 0.0])).collision_free(np.zeros(6))
 
 
 def test_the_region_leaves_out_only_boxes_beyond_the_robots_reach(scenes):
@@ -80,18 +80,18 @@ def test_the_culled_scene_gives_the_full_scenes_verdicts_and_distances(scenes):
                           rng.uniform(-0.3, 0.3), 0.0, 0.0, 0.0])
         else:
             q = rng.uniform(lo, hi)
-        d = full.min_distance(X_WB, q, influence=0.1, which="env")
+        d = full.at(X_WB).min_distance(q, influence=0.1, which="env")
         hits += d < 0
-        assert culled.min_distance(X_WB, q, influence=0.1, which="env") == pytest.approx(d, abs=1e-9)
-        assert culled.collision_free(X_WB, q) == full.collision_free(X_WB, q)
+        assert culled.at(X_WB).min_distance(q, influence=0.1, which="env") == pytest.approx(d, abs=1e-9)
+        assert culled.at(X_WB).collision_free(q) == full.at(X_WB).collision_free(q)
     assert hits > 0  # the sample hits obstacles
 
 
 def test_a_distance_beyond_the_cull_margin_is_refused_where_boxes_were_left_out(scenes):
     full, culled = scenes
-    assert full.min_distance(RigidTransform(), np.zeros(6), influence=1.0, which="env") > 0
+    assert full.at(RigidTransform()).min_distance(np.zeros(6), influence=1.0, which="env") > 0
     with pytest.raises(ValueError, match="cull_margin"):
-        culled.min_distance(RigidTransform(), np.zeros(6), influence=1.0)
+        culled.at(RigidTransform()).min_distance(np.zeros(6), influence=1.0)
 
 
 def test_robot_radius_bounds_every_robot_geometry_in_any_configuration(scenes):
@@ -102,7 +102,7 @@ def test_robot_radius_bounds_every_robot_geometry_in_any_configuration(scenes):
     X_WB = RigidTransform([0.3, -0.2, 0.1])
     farthest = 0.0
     for _ in range(200):
-        pc = scene.set_configuration(X_WB, rng.uniform(lim.q_lower, lim.q_upper))
+        pc = scene.at(X_WB).set_configuration(rng.uniform(lim.q_lower, lim.q_upper))
         for module in scene.robot.bodies_per_module:
             for body in module:
                 X_WBody = plant.EvalBodyPoseInWorld(pc, body)

@@ -49,9 +49,10 @@ def test_ik_steps_reach_a_reachable_goal(solver):
     X_WB = RigidTransform([0.1, -0.2, 0.0])
     goal = solver.goals[0]
     # a goal the arm reaches exactly at q_goal, with the task goal's tolerance
-    target = type(goal)(goal.id, goal.type, solver.scene.tcp_pose(X_WB, q_goal), goal.tolerance)
-    q, ok = opt.ik_steps(X_WB, target, q_goal + 0.15, 33)
-    assert ok and target.contains(solver.scene.tcp_pose(X_WB, q))
+    placed = solver.kinematics.at(X_WB)
+    target = type(goal)(goal.id, goal.type, placed.tcp_pose(q_goal), goal.tolerance)
+    q, ok = opt.ik_steps(placed, target, q_goal + 0.15, 33)
+    assert ok and target.contains(placed.tcp_pose(q))
 
 
 def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
@@ -75,7 +76,8 @@ def test_ik_steps_converge_from_random_starts_at_a_feasible_base(solver):
     rng = np.random.default_rng(3)
     X_WB, _ = first_pose(solver, rng, ik_feasible, tries=300, what="IK-feasible")
     lim = solver.scene.limits
-    results = [opt.ik_steps(X_WB, g, rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi)), 33)[1]
+    placed = solver.kinematics.at(X_WB)
+    results = [opt.ik_steps(placed, g, rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi)), 33)[1]
                for g in solver.goals for _ in range(10)]
     assert np.mean(results) >= 0.6, np.mean(results)
 

@@ -40,7 +40,7 @@ def test_a_success_is_valid_and_consistent(solved):
     by_id = {g.id: g for g in task.goals}
     assert sorted(result.order) == sorted(by_id) and list(solution.goal2time) == result.order
     for goal_id, q in zip(result.order, result.configurations):
-        assert by_id[goal_id].contains(solver.scene.tcp_pose(result.X_WB, q))
+        assert by_id[goal_id].contains(solver.scene.at(result.X_WB).tcp_pose(q))
     # Every stage reports its CPU time.
     assert set(result.stage_times) == set(STAGES)
 
@@ -77,7 +77,7 @@ def test_the_validator_rejects_a_sample_moved_into_an_obstacle(solved):
     lim = scene.limits
     for _ in range(5000):  # a configuration that hits an obstacle at this base pose
         q_bad = rng.uniform(-np.pi, np.pi, 6)
-        if scene.min_distance(result.X_WB, q_bad, which="env") < 0:
+        if scene.at(result.X_WB).min_distance(q_bad, which="env") < 0:
             break
     else:
         pytest.fail("found no colliding configuration")

@@ -196,7 +196,7 @@ def test_time_path_input_errors_raise_and_still_paths_take_no_time(scene, X_WB):
 def test_inverse_dynamics_at_rest_is_gravity_torque(scene, X_WB):
     q = np.array([[0.3, 0.7, -0.4, 0.2, 0.9, -0.1], [1.0, -0.2, 0.8, 0.0, -0.5, 0.4]])
     tau = tm.inverse_dynamics(scene.at(X_WB), q, np.zeros_like(q), np.zeros_like(q))
-    assert np.allclose(tau, [scene.gravity_torque(X_WB, qi) for qi in q], atol=1e-9)
+    assert np.allclose(tau, [scene.at(X_WB).gravity_torque(qi) for qi in q], atol=1e-9)
     assert np.max(np.abs(tau)) > 1.0
 
 
@@ -340,7 +340,7 @@ def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
     plant, ctx = scene.plant, scene.plant.CreateDefaultContext()
     arm = scene.arm_v_index
     for i in range(len(q)):
-        plant.SetPositions(ctx, scene.full_q(X_WB, q[i]))
+        plant.SetPositions(ctx, scene.at(X_WB).full_q(q[i]))
         v, vd = np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
         v[arm], vd[arm] = dq[i], ddq[i]
         plant.SetVelocities(ctx, v)
