@@ -50,13 +50,13 @@ PERTURBATION = 1e-5  # m: the half-width of the cube of nearby bases
 
 
 def _has_seeds() -> bool:
-    from drake_bpo.solver import TaskSolver
+    from drake_bpo.pipeline.solver import TaskSolver
 
     return "rng" in inspect.signature(TaskSolver.evaluate).parameters
 
 
 def _solver(task):
-    from drake_bpo.solver import TaskSolver
+    from drake_bpo.pipeline.solver import TaskSolver
 
     return TaskSolver(task)
 
@@ -72,7 +72,7 @@ def successful_bases(path: Path, count: int = 2, tries: int = 80):
     the task's box that pass the reach test (the same samples for any version of the code)."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(path)
     solver = _solver(task)
@@ -118,7 +118,7 @@ def part_spread(args) -> list[dict]:
 
 
 def part_complete(args) -> list[dict]:
-    from drake_bpo.ik import angular_distance
+    from drake_bpo.pipeline.ik import angular_distance
 
     rows = []
     for set_name, paths in SETS.items():
@@ -148,8 +148,8 @@ def part_complete(args) -> list[dict]:
 def part_scaling(args) -> list[dict]:
     from pydrake.math import RigidTransform
 
-    from drake_bpo.generate import generate_task
-    from drake_bpo.task import load_task
+    from drake_bpo.model.generate import generate_task
+    from drake_bpo.model.task import load_task
 
     rows = []
     out = Path(args.out) / "scaling_tasks"

@@ -48,7 +48,7 @@ STAGES = ("ik", "collision_free_ik", "motion", "timing")
 
 def task_files(out: Path) -> dict[str, list[Path]]:
     """The task files per set: the tuning sets and the generated ones (written to ``out/tasks``)."""
-    from drake_bpo.generate import generate_task
+    from drake_bpo.model.generate import generate_task
 
     files = dict(SETS)
     folder = out / "tasks"
@@ -68,8 +68,8 @@ def reachable_bases(path: Path, count: int, seed: int) -> list[list[float]]:
     stage (the reach test is the same in the old and the new code)."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     task = load_task(path)
     solver = TaskSolver(task)
@@ -91,8 +91,8 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
     JSON row per evaluation to ``rows_file``."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     jobs = json.loads(jobs_file.read_text())
     with rows_file.open("w") as f:
@@ -114,7 +114,7 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
 def _screen_disagreements(solver, result) -> int:
     """How many of the cycle's straight segments the torque screen kept that the full check (every
     torque sample) rejects."""
-    import drake_bpo.timing as tm
+    import drake_bpo.pipeline.timing as tm
 
     if not solver.torque:
         return 0
@@ -162,10 +162,10 @@ def part_postures(args) -> list[dict]:
 
     from pydrake.math import RigidTransform
 
-    from drake_bpo.ik import GoalIK, IKOptions, angular_distance
-    from drake_bpo.robot import one_turn
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.ik import GoalIK, IKOptions, angular_distance
+    from drake_bpo.model.robot import one_turn
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     rows = []
     for set_name, paths in SETS.items():

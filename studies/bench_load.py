@@ -17,7 +17,7 @@ TASKS = ROOT.parent / "shared" / "bpo24" / "tasks"
 
 def main() -> int:
     t0 = time.perf_counter()
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     t_import = time.perf_counter() - t0
     files = sorted(TASKS.rglob("*.json"))
@@ -38,7 +38,7 @@ def main() -> int:
     slow = max(medians, key=medians.get)
     print(f"{len(files)} task files: median load {1000 * statistics.median(medians.values()):.2f} ms; "
           f"slowest {1000 * medians[slow]:.2f} ms ({slow.relative_to(TASKS)}); first load {1000 * first:.2f} ms; "
-          f"import of drake_bpo.task {1000 * t_import:.0f} ms")
+          f"import of drake_bpo.model.task {1000 * t_import:.0f} ms")
     return 0
 
 

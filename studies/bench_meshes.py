@@ -1,4 +1,4 @@
-"""Benchmark of drake_bpo.meshes and drake_bpo.mesh_distance on the two Liu2020 CNC machines.
+"""Benchmark of drake_bpo.geometry.meshes and drake_bpo.geometry.mesh_distance on the two Liu2020 CNC machines.
 
 Per machine:
 
@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_bpo import meshes
-from drake_bpo.mesh_distance import triangle_bvh, winding_numbers
+from drake_bpo.geometry import meshes
+from drake_bpo.geometry.mesh_distance import triangle_bvh, winding_numbers
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ROOT.parent / "shared" / "bpo24" / "tasks"
@@ -115,9 +115,9 @@ def _check_times(task_file: Path, configs: int, rng) -> dict[str, float]:
     """Per-configuration times [ms] of the checker, the exact distance and the exact fallback."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.scene import Scene
-    from drake_bpo.solver import SolverOptions
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.pipeline.solver import SolverOptions
+    from drake_bpo.model.task import load_task
 
     task = load_task(task_file)
     base = SolverOptions().scene

@@ -65,7 +65,7 @@ def _accept(layout: str, centre: np.ndarray, size: np.ndarray, base_box: tuple[n
 def make_task(n: int, layout: str, out_dir: Path) -> tuple[Path, np.ndarray]:
     """Write ``simple_0`` plus n random boxes (``layout``, seed n) to out_dir; returns (path, the hidden
     base position p_WB [m], world frame)."""
-    from drake_bpo.generate import example_task_path, hidden_base, task_json
+    from drake_bpo.model.generate import example_task_path, hidden_base, task_json
 
     src = example_task_path("simple_0")
     task = json.loads(src.read_text())
@@ -91,8 +91,8 @@ def child(task_path: Path, base: list[float], checks: int) -> dict:
     """Load, build, evaluate once, time collision checks; the figures as a dict (times in s, wall)."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     t0 = time.perf_counter()
     task = load_task(task_path)

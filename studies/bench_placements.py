@@ -100,7 +100,7 @@ def solve_once(task: Path, optimizer: str, objective: str, out: Path, args) -> d
 def cpu_per_evaluation(folder: Path) -> tuple[float, float]:
     """Median CPU [s] per evaluation and per successful evaluation, from the trace's cumulative CPU (the
     first row, which holds the scene's build, left out)."""
-    from drake_bpo.task_run import read_trace
+    from drake_bpo.run.task_run import read_trace
 
     rows = read_trace(folder / "trace.csv")
     step = np.diff([r["cpu_time"] for r in rows])

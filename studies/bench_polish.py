@@ -11,7 +11,7 @@
 grow together and a stopped study has complete pairs.
 
 ``figures``: the best-known table of every run under ``--best-known-from`` (default ``out/best_known``,
-the long runs, and OUT; ``drake_bpo.best_known``), then per optimizer and overall, with and without the
+the long runs, and OUT; ``drake_bpo.study.best_known``), then per optimizer and overall, with and without the
 polish: the median and p90 gap of the runs with a valid success; the one-sided Wilcoxon signed-rank test
 of the pairs (polish < plain, per task; a failed run counts with the failure cost); the success rate per
 set (hard, edge medium, edge hard). Only complete pairs count, and not those where both runs failed. Which code ran each: the ``code`` column of the runs.
@@ -38,7 +38,7 @@ def _tasks(names: list[str]) -> list[Path]:
 
 
 def run(args) -> None:
-    from drake_bpo.run_config import SOLVE_SHARE
+    from drake_bpo.run.run_config import SOLVE_SHARE
 
     share = SOLVE_SHARE if args.share is None else args.share
     exe = Path(sys.executable).with_name("drake-bpo")
@@ -57,7 +57,7 @@ def figures(args) -> None:
     import pandas as pd
     from scipy.stats import wilcoxon
 
-    from drake_bpo.best_known import best_known, collect_runs, gaps
+    from drake_bpo.study.best_known import best_known, collect_runs, gaps
     from drake_bpo.study.grid import task_set
 
     sources = [p for p in [*args.best_known_from, args.out] if p.exists()]

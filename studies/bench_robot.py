@@ -42,7 +42,7 @@ MODULAR = "modular"
 
 def default_urdf() -> Path | None:
     """UR10 of the installed example-robot-data (the optional ``[robots]`` dependency), or None."""
-    from drake_bpo.urdf_robot import example_robots
+    from drake_bpo.model.urdf_robot import example_robots
 
     robots = example_robots()
     return None if robots is None else robots / "ur_description/urdf/ur10_robot.urdf"
@@ -82,7 +82,7 @@ def table(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
 def main(argv: list[str] | None = None) -> int:
     from drake_bpo.console import say
     from drake_bpo.study.runner import RunSpec, load_runs, run_grid
-    from drake_bpo.urdf_robot import load_robot
+    from drake_bpo.model.urdf_robot import load_robot
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sets", nargs="+", choices=list(SETS), default=list(SETS))

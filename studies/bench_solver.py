@@ -38,9 +38,9 @@ def parse_range(text: str) -> list[int]:
 def evaluate_task(path: Path, samples: int, max_samples: int, rng: np.random.Generator, validate_all: bool):
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import STAGES, TaskSolver
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.pipeline.solver import STAGES, TaskSolver
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     task = load_task(path)
     solver = TaskSolver(task)
@@ -67,7 +67,7 @@ def evaluate_task(path: Path, samples: int, max_samples: int, rng: np.random.Gen
 
 
 def stage_table(df: pd.DataFrame) -> str:
-    from drake_bpo.solver import STAGES
+    from drake_bpo.pipeline.solver import STAGES
 
     lines = ["stage               reached   passed  pass%   median ms   p90 ms"]
     order = list(STAGES) + ["done"]

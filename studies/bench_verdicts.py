@@ -40,7 +40,7 @@ def solution_files(items: list[str]) -> list[Path]:
 
 def task_file_for(task_id: str) -> Path | None:
     """The task file of a task ID: BPO24's, else a bundled example's (None when neither has it)."""
-    from drake_bpo.generate import example_task_path, list_example_tasks
+    from drake_bpo.model.generate import example_task_path, list_example_tasks
 
     p = BPO24_TASKS / f"{task_id}.json"
     if p.is_file():
@@ -57,9 +57,9 @@ def verdicts(paths: list[Path]) -> list[dict]:
     import inspect
 
     from drake_bpo.errors import DrakeBpoError
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     has_margin = "margin" in inspect.signature(validate).parameters
     tasks: dict[str, object] = {}

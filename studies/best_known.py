@@ -3,7 +3,7 @@
     python studies/best_known.py out/best_known out/polish27 --out studies/best_known.csv
 
 Reads every ``drake-bpo bench`` results folder (``index.csv``) and ``drake-bpo solve`` folder
-(``run.json``) at or under the paths given (``drake_bpo.best_known``), writes the table (one row per task,
+(``run.json``) at or under the paths given (``drake_bpo.study.best_known``), writes the table (one row per task,
 space, goal order and robot: the best cycle time [s], the run that found it — folder, optimizer, budget [s], polish share,
 seed — and the code it ran on) to ``--out``, every run with its gap to the table to ``--runs``, and
 prints both: the table, and per optimizer, budget and polish share the median, p90 and max gap and the
@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     import pandas as pd
 
-    from drake_bpo.best_known import best_known, collect_runs, gaps
+    from drake_bpo.study.best_known import best_known, collect_runs, gaps
     from drake_bpo.errors import InputError
     from drake_bpo.files import write_atomic
 

@@ -71,10 +71,10 @@ def solve(task_path: Path, budget: float, out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from drake_bpo.scene import Scene, SceneOptions
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.geometry.scene import Scene, SceneOptions
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--solutions", type=Path, default=None,

@@ -41,9 +41,9 @@ def task_files() -> list[Path]:
 
 
 def evaluation_rows(files: list[Path]) -> list[dict]:
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.space import make_space
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.task import load_task
 
     rows = []
     for k, path in enumerate(files):
@@ -70,9 +70,9 @@ def evaluation_rows(files: list[Path]) -> list[dict]:
 def candidate_rows() -> list[dict]:
     from drake_bpo.optimizers import make_optimizer, optimizer_names
     from drake_bpo.optimizers.base import Evaluation
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.space import make_space
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.task import load_task
 
     task = load_task(DATA / "hard_0.json")
     space = make_space("xyz_rotvec", task)

@@ -6,9 +6,9 @@
     .venv/bin/python studies/make_example_tasks.py --verify   # pose-only IK from the hidden base
 
 The examples are ``generate_task(kind, seed)`` with the default reach (the study robot's
-``Robot().reach.tcp_from_center``), written with ``drake_bpo.generate.task_json``. Their seeds were chosen
+``Robot().reach.tcp_from_center``), written with ``drake_bpo.model.generate.task_json``. Their seeds were chosen
 so that every goal has a collision-free IK solution (static torque within limits) at the hidden base
-(checked with ``drake_bpo.ik.GoalIK`` on a fixed-base scene, see :func:`verify`).
+(checked with ``drake_bpo.pipeline.ik.GoalIK`` on a fixed-base scene, see :func:`verify`).
 
 Units: m, rad. Frames: W world, B robot base, G goal.
 """
@@ -41,7 +41,7 @@ EXAMPLES: dict[str, tuple[str, int]] = {
 
 def example_texts() -> dict[str, str]:
     """The JSON text of every bundled example as the generator produces it now."""
-    from drake_bpo.generate import generate_task, task_json
+    from drake_bpo.model.generate import generate_task, task_json
 
     return {name: task_json(generate_task(kind, seed)) for name, (kind, seed) in EXAMPLES.items()}
 
@@ -65,14 +65,14 @@ def verify(task: dict, collision_free: bool = True, restarts: int = 30) -> list[
     """
     from pydrake.math import RigidTransform
 
-    from drake_bpo.generate import hidden_base
+    from drake_bpo.model.generate import hidden_base
 
     X_WB = RigidTransform(hidden_base(task))
     problems = []
     if collision_free:
-        from drake_bpo.ik import GoalIK, IKOptions
-        from drake_bpo.scene import Scene
-        from drake_bpo.task import task_from_dict
+        from drake_bpo.pipeline.ik import GoalIK, IKOptions
+        from drake_bpo.geometry.scene import Scene
+        from drake_bpo.model.task import task_from_dict
 
         scene = Scene(task_from_dict(task), fixed_base=X_WB)
         ik = GoalIK(scene, IKOptions(starts=restarts))
@@ -85,7 +85,7 @@ def verify(task: dict, collision_free: bool = True, restarts: int = 30) -> list[
     from pydrake.multibody.inverse_kinematics import InverseKinematics
     from pydrake.solvers import Solve
 
-    from drake_bpo.robot import Robot
+    from drake_bpo.model.robot import Robot
 
     robot = Robot()
     rng = np.random.default_rng(0)
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         print("stale: " + ", ".join(stale) if stale else "all examples up to date")
         return 1 if stale else 0
     if args.verify:
-        from drake_bpo.generate import generate_task
+        from drake_bpo.model.generate import generate_task
 
         bad = 0
         for name, (kind, seed) in EXAMPLES.items():

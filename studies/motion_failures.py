@@ -42,7 +42,7 @@ DEFAULT_CSV = ROOT / "out" / "bench_solver_s6.csv"
 def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:
     """The base position [m] of every row of a bench_solver CSV (rows in evaluation order): the
     generator's draws, one per row, from each task's basePlacement box."""
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     rng = np.random.default_rng(seed)
     bases: list[np.ndarray] = []
@@ -54,11 +54,11 @@ def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:
 
 class Trace:
     """Records what one evaluation's motion stage tried, by wrapping the repair functions of
-    ``drake_bpo.motion.repairs`` while it runs, and keeping the EdgeBook the planner builds."""
+    ``drake_bpo.pipeline.motion.repairs`` while it runs, and keeping the EdgeBook the planner builds."""
 
     def __init__(self, planner):
-        import drake_bpo.motion.planner as motion
-        import drake_bpo.motion.repairs as repairs
+        import drake_bpo.pipeline.motion.planner as motion
+        import drake_bpo.pipeline.motion.repairs as repairs
 
         self.planner, self.motion, self.repairs = planner, motion, repairs
         self.events: list[tuple] = []
@@ -133,7 +133,7 @@ class Trace:
 
 def first_tour_edges(solver, X_WB, solutions) -> str:
     """The first tour by the straight-line bound and which of its straight edges collide."""
-    from drake_bpo.motion import TourGraph
+    from drake_bpo.pipeline.motion import TourGraph
 
     planner, scene = solver.motion, solver.scene
     n = len(solutions)
@@ -175,9 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import SolverOptions, TaskSolver
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.pipeline.solver import SolverOptions, TaskSolver
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     if not SIMPLE.is_dir() or not args.csv.is_file():
         print(f"needs {SIMPLE} and {args.csv}", file=sys.stderr)

@@ -1,7 +1,7 @@
 """The reachability precheck over every shared BPO24 task: which goals no base can reach, and why.
 
 For each task under ``../shared/bpo24/tasks`` (simple tuning ``3g_3o``, hard ``5g_5o``, edge, real
-``Liu2020``), places the robot's TCP-rigid geometry at every goal pose (``drake_bpo.reachability``)
+``Liu2020``), places the robot's TCP-rigid geometry at every goal pose (``drake_bpo.pipeline.reachability``)
 and prints the flagged goals: the body, the obstacle, the clearance at the goal pose and the best
 within the tolerance [mm]. Then, per set, how many tasks are flagged, and which of the edge tasks the
 study solved (``paper_results/edge_tuning_solved.csv``; target: none) are among them.
@@ -40,9 +40,9 @@ def task_files() -> list[tuple[str, Path]]:
 
 
 def check(path: Path, module_set: Path | None = None):
-    from drake_bpo.robot import load_module_set, robot_spec
-    from drake_bpo.solver import SolverOptions, TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.model.robot import load_module_set, robot_spec
+    from drake_bpo.pipeline.solver import SolverOptions, TaskSolver
+    from drake_bpo.model.task import load_task
 
     task = load_task(path)
     spec = robot_spec(module_set=load_module_set(module_set)) if module_set else None

@@ -37,10 +37,10 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
     import time
 
     from drake_bpo.optimizers.base import Budget, Evaluation, make_optimizer, optimizer_names
-    from drake_bpo.solver import SolverOptions, TaskSolver
-    from drake_bpo.space import make_space
+    from drake_bpo.pipeline.solver import SolverOptions, TaskSolver
+    from drake_bpo.optimizers.space import make_space
     from drake_bpo.study.runner import default_failure_cost, task_set_of_file
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(Path(task_path))
     optimizer_names()  # imports before the budget starts, as solve_task does

@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from drake_bpo.study.report import default_paper_dir, write_report
     from drake_bpo.study.runner import RunSpec, default_failure_cost, parse_seeds, run_grid, task_set_of_file
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     proto = PROTOCOLS[args.scale]
     tasks = [TASKS / t for t in proto["tasks"]]

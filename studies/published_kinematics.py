@@ -100,8 +100,8 @@ def structure_part(Q: np.ndarray) -> None:
 def tcp_part(ids, Q, X_WB4) -> None:
     from pydrake.math import RigidTransform
 
-    from drake_bpo.robot import Robot
-    from drake_bpo.task import load_task
+    from drake_bpo.model.robot import Robot
+    from drake_bpo.model.task import load_task
 
     robot = Robot()
     X_WB = RigidTransform(X_WB4)

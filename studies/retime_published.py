@@ -8,7 +8,7 @@ rest, through its three goal configurations, starting and ending at the last goa
 2. measures the published segment durations from the trajectory (the intervals where the joint velocity
    is nonzero; the start and end are extrapolated linearly from the first and last moving samples, whose
    speed grows/decays at the constant path acceleration),
-3. re-times the straight segments with the analytic rest-to-rest profile (``drake_bpo.timing``) under
+3. re-times the straight segments with the analytic rest-to-rest profile (``drake_bpo.pipeline.timing``) under
    our robot's limits (``Robot().limits``) and under the limits that reproduce the published profile
    (J3 0.9 rad/s², others 1.0 rad/s², 2.0 rad/s; MEASURED.md), with a 0.1 s dwell per goal, with and
    without the published 0.03 s at the start, and compares with the published 9.70 s.
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_bpo.robot import Robot
-from drake_bpo.timing import (joint_time_lower_bound, sample_cycle, straight_line_time, time_straight)
+from drake_bpo.model.robot import Robot
+from drake_bpo.pipeline.timing import (joint_time_lower_bound, sample_cycle, straight_line_time, time_straight)
 
 ROOT = Path(__file__).resolve().parents[1]
 PUBLISHED = ROOT.parent / "shared" / "bpo24" / "paper_results" / "sol_edge_case.json"

@@ -37,7 +37,7 @@ def first_wrist(tmp_path_factory):
     import io
     import sys
 
-    from drake_bpo.robot import load_module_set
+    from drake_bpo.model.robot import load_module_set
 
     sys.path.insert(0, str(ROOT / "models"))
     import make_modules
@@ -97,7 +97,7 @@ def first_success(task, seed: int = 3, tries: int = 400):
     positions of the task's box; fails the test when there is none."""
     import numpy as np
 
-    from drake_bpo.solver import TaskSolver
+    from drake_bpo.pipeline.solver import TaskSolver
 
     solver = TaskSolver(task)
     _, result = first_pose(solver, np.random.default_rng(seed), lambda r: r.success, tries)

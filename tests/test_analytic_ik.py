@@ -1,4 +1,4 @@
-"""The closed-form IK (drake_bpo.analytic_ik) on real Drake plants and a real eaik: every posture it
+"""The closed-form IK (drake_bpo.pipeline.analytic_ik) on real Drake plants and a real eaik: every posture it
 returns matches forward kinematics, the bundled robot's anti-parallel axes are handled, and an arm
 without a closed form falls back to the numerical search."""
 
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_bpo.analytic_ik import NUMERICAL, _axes_and_offsets, _round, closed_form, ik_kind
-from drake_bpo.ik import angular_distance
-from drake_bpo.robot import Robot, one_turn
-from drake_bpo.solver import TaskSolver
-from drake_bpo.task import load_task
-from drake_bpo.urdf_robot import load_robot
+from drake_bpo.pipeline.analytic_ik import NUMERICAL, _axes_and_offsets, _round, closed_form, ik_kind
+from drake_bpo.pipeline.ik import angular_distance
+from drake_bpo.model.robot import Robot, one_turn
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.model.task import load_task
+from drake_bpo.model.urdf_robot import load_robot
 from tests.conftest import box_task_dict
 
 
@@ -32,7 +32,7 @@ def test_every_posture_matches_forward_kinematics_and_the_configuration_is_among
     """300 random configurations within the limits: the postures of each one's TCP pose that Drake's
     forward kinematics puts at that pose (to 1e-9) include the configuration itself (modulo 2π,
     1e-5 rad). Some answers are not exact (least-squares ones, where a branch does not reach the
-    pose): the solver keeps only those its pose program accepts (drake_bpo.ik)."""
+    pose): the solver keeps only those its pose program accepts (drake_bpo.pipeline.ik)."""
     arm = robot.closed_form
     assert arm is not None and arm.family == "6R-THREE_INNER_PARALLEL"
     lo, hi = one_turn(robot.limits.q_lower, robot.limits.q_upper)
@@ -142,7 +142,7 @@ def test_robot_and_inspect_print_which_ik_the_arm_gets(tmp_path):
     import subprocess
     import sys
 
-    from drake_bpo.generate import example_task_path
+    from drake_bpo.model.generate import example_task_path
 
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "drake_bpo.cli", *args], capture_output=True, text=True)

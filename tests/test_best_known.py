@@ -1,4 +1,4 @@
-"""The best-known table (drake_bpo.best_known, studies/best_known.py) over real bench and solve folders, and
+"""The best-known table (drake_bpo.study.best_known, studies/best_known.py) over real bench and solve folders, and
 ``solve --best-known``'s gap line."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from drake_bpo.best_known import KEY, best_known, collect_runs, gaps, read_table
-from drake_bpo.generate import example_task_path
+from drake_bpo.study.best_known import KEY, best_known, collect_runs, gaps, read_table
+from drake_bpo.model.generate import example_task_path
 from tests.conftest import ROOT
 
 
@@ -64,7 +64,7 @@ def test_the_study_script_writes_the_table_and_solve_prints_the_gap(runs_folder,
     line = next(line for line in run.stdout.splitlines() if line.startswith("best known"))
     cost = float(re.search(r"best cycle time ([0-9.]+) s", run.stdout).group(1))
     known = float(re.search(r"best known ([0-9.]+) s", line).group(1))
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     entry = table[table["task_id"] == load_task(task).id]
     assert len(entry) == 1 and known == pytest.approx(float(entry["best_cost_s"].iloc[0]), abs=5e-4)

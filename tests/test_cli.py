@@ -11,7 +11,7 @@ from pathlib import Path
 
 import yaml
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from tests.conftest import BPO24, needs_bpo24
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_bpo.run_config import SOLUTION_CONFIG_KEY
+from drake_bpo.run.run_config import SOLUTION_CONFIG_KEY
 from tests.test_cli_robustness import CLI, TASK, _wait_for, assert_clean_error, cli
 from tests.test_urdf_robot import chain_urdf
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 
 TASK = example_task_path()
 CLI = [sys.executable, "-m", "drake_bpo.cli"]
@@ -138,7 +138,7 @@ def test_a_goal_coordinate_beyond_a_work_cell_is_refused(tmp_path):
 
 def test_params_yaml_reads_1e9_as_a_number_and_refuses_fractional_counts(tmp_path):
     from drake_bpo.errors import InputError
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     f = tmp_path / "p.yaml"
     f.write_text("lr: 1e9\n")

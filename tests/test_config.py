@@ -1,4 +1,4 @@
-"""Params files: optimizer hyperparameters and the solver's options from one YAML file (drake_bpo.config),
+"""Params files: optimizer hyperparameters and the solver's options from one YAML file (drake_bpo.run.config),
 and their way into a solve and a benchmark run."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import sys
 
 import pytest
 
-from drake_bpo.config import load_params, load_solver_settings, params_for, solver_options
+from drake_bpo.run.config import load_params, load_solver_settings, params_for, solver_options
 from drake_bpo.errors import InputError
-from drake_bpo.generate import example_task_path
-from drake_bpo.solver import SolverOptions
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.solver import SolverOptions
 
 
 def write(tmp_path, text: str):
@@ -86,13 +86,13 @@ def solve_dummy(out, *extra):
 
 
 def test_solve_records_the_solver_section_and_applies_it(tmp_path):
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(example_task_path("simple_1"))
     plain = solve_dummy(tmp_path / "plain")
     longer = solve_dummy(tmp_path / "dwell", "--params", str(write(tmp_path, "solver:\n  dwell: 0.3\n")))
     # run.json holds the solver's options whole, in its configuration
-    from drake_bpo.solver import SolverOptions
+    from drake_bpo.pipeline.solver import SolverOptions
 
     assert plain["config"]["solver"]["dwell"] == SolverOptions().dwell and longer["config"]["solver"]["dwell"] == 0.3
     assert {k: v for k, v in longer["config"]["solver"].items() if k != "dwell"} == \

@@ -28,7 +28,7 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
         assert (out / f"{page}.html").is_file(), page
     # the API pages hold the docstrings (autodoc imported the modules), napoleon turned Args: into fields
     core = (out / "api" / "core.html").read_text()
-    assert 'id="drake_bpo.solver.TaskSolver"' in core and 'id="drake_bpo.placements.robustness"' in core
+    assert 'id="drake_bpo.pipeline.solver.TaskSolver"' in core and 'id="drake_bpo.run.placements.robustness"' in core
     assert "Parameters" in core
     assert 'id="drake_bpo.optimizers.polish.Polisher"' in (out / "api" / "optimizers.html").read_text()
     assert (out / "_images" / "polish_gaps.png").is_file()

@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.generate: random CoBRA tasks like BPO24's simple, hard and edge sets, and the
+"""Tests of drake_bpo.model.generate: random CoBRA tasks like BPO24's simple, hard and edge sets, and the
 bundled example tasks. Distances in m; poses as 4x4 lists in world W."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from drake_bpo import generate as gen
-from drake_bpo.generate import (KINDS, example_task_path, generate_task, generator_info, hidden_base,
+from drake_bpo.model import generate as gen
+from drake_bpo.model.generate import (KINDS, example_task_path, generate_task, generator_info, hidden_base,
                                 list_example_tasks, task_json, write_generated)
 
 SEEDS = range(12)
@@ -70,14 +70,14 @@ def test_different_seeds_give_different_tasks(kind, tasks):
 
 
 def test_default_reach_is_the_robot_reach(reach):
-    from drake_bpo.robot import Robot
+    from drake_bpo.model.robot import Robot
 
     assert reach == pytest.approx(Robot().reach.tcp_from_center)
     assert generate_task("simple", 3) == generate_task("simple", 3, reach=reach)
 
 
 def test_arm_model_matches_the_robot(reach):
-    from drake_bpo.robot import Robot
+    from drake_bpo.model.robot import Robot
 
     robot = Robot()
     r = robot.reach
@@ -284,7 +284,7 @@ def test_write_generated(tmp_path, reach):
 
 
 def _load_task():
-    task_mod = pytest.importorskip("drake_bpo.task")
+    task_mod = pytest.importorskip("drake_bpo.model.task")
     return task_mod.load_task
 
 
@@ -394,7 +394,7 @@ def test_bundled_goals_have_ik_at_the_hidden_base():
     from pydrake.multibody.inverse_kinematics import InverseKinematics
     from pydrake.solvers import Solve
 
-    from drake_bpo.robot import Robot
+    from drake_bpo.model.robot import Robot
 
     robot = Robot()
     rng = np.random.default_rng(0)
@@ -428,9 +428,9 @@ def test_bundled_goals_have_collision_free_ik_at_the_hidden_base():
     (static torque within limits) with the robot at the hidden base."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.ik import GoalIK, IKOptions
-    from drake_bpo.scene import Scene
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.ik import GoalIK, IKOptions
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.model.task import load_task
 
     for name in sorted(BUNDLED):
         path = example_task_path(name)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.generate import example_task_path
-from drake_bpo.ik import POSTURE_FLIPS, SAME_POSTURE, GoalIK, IKOptions, Verdict, angular_distance, wrist_kind
-from drake_bpo.robot import one_turn
-from drake_bpo.solver import TaskSolver
-from drake_bpo.task import load_task
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.ik import POSTURE_FLIPS, SAME_POSTURE, GoalIK, IKOptions, Verdict, angular_distance, wrist_kind
+from drake_bpo.model.robot import one_turn
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.model.task import load_task
 from tests.conftest import first_pose, ik_feasible
 
 
@@ -120,7 +120,7 @@ def test_the_bundled_arm_has_a_parallel_wrist_and_its_ik_uses_those_flips(feasib
 def test_an_arm_whose_joints_turn_the_same_way_gets_its_own_elbow_flip():
     """The parallel elbow flip keeps the tool's pitch (J2 + s3 J3 + s4 J4 about J2's axis) whatever the
     axis senses, and mirrors J3."""
-    from drake_bpo.ik import posture_flips
+    from drake_bpo.pipeline.ik import posture_flips
 
     q = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 1.3])
     for s3, s4 in ((1, 1), (-1, -1), (1, -1), (-1, 1)):

@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.mesh_distance and its use by the validator and the scene: a robot next to a
+"""Tests of drake_bpo.geometry.mesh_distance and its use by the validator and the scene: a robot next to a
 non-convex mesh obstacle whose convex pieces stick out beyond the mesh.
 
 The obstacle is built here (nothing is skipped): a thick half pipe (inner radius r_in, wall 0.43 m,
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.scene import Scene, SceneOptions
-from drake_bpo.solution import Solution
-from drake_bpo.task import load_task
-from drake_bpo.validate import validate
+from drake_bpo.geometry.scene import Scene, SceneOptions
+from drake_bpo.model.solution import Solution
+from drake_bpo.model.task import load_task
+from drake_bpo.pipeline.validate import validate
 from tests.conftest import box_task_dict
 
 CLEARANCE = 0.015  # m: the exact clearance the test scene is built with
@@ -95,7 +95,7 @@ def pipe_task(setup, shift: float = 0.0):
 
 def still_solution(task, q0) -> Solution:
     """The robot at rest at q0 for three samples, reaching the task's goal at t = 0."""
-    from drake_bpo.robot import robot_spec
+    from drake_bpo.model.robot import robot_spec
 
     spec = robot_spec()
     conns, base = spec.cobra_connections()

@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.meshes: convex decomposition of the CoBRA machine meshes and its disk cache.
+"""Tests of drake_bpo.geometry.meshes: convex decomposition of the CoBRA machine meshes and its disk cache.
 
 The two Liu2020 machines are decomposed once per session into a temporary cache (about half a minute
 each); everything else uses that cache or a tiny synthetic mesh.
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_bpo import meshes
+from drake_bpo.geometry import meshes
 from drake_bpo.errors import InputError
 from tests.conftest import BPO24, NO_BPO24, bpo24_available
 
@@ -346,7 +346,7 @@ def test_import_is_light():
     import subprocess
     import sys
 
-    code = "import sys, drake_bpo.meshes; print('coacd' in sys.modules, 'trimesh' in sys.modules)"
+    code = "import sys, drake_bpo.geometry.meshes; print('coacd' in sys.modules, 'trimesh' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1], env={**os.environ, "PYTHONPATH": "."})
     assert out.stdout.split() == ["False", "False"]

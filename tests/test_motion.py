@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
-from drake_bpo.generate import example_task_path
-from drake_bpo.motion import (STRATEGIES, Edge, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.motion import (STRATEGIES, Edge, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
                               ViaSearch, best_cycle, cyclic_orders, default_strategies, held_karp_order, retract,
                               retracts, reverse_piece)
-from drake_bpo.robot import robot_spec
-from drake_bpo.solver import TaskSolver, pose_rng
-from drake_bpo.task import load_task
-from drake_bpo.timing import straight_line_time
-from drake_bpo.validate import validate
+from drake_bpo.model.robot import robot_spec
+from drake_bpo.pipeline.solver import TaskSolver, pose_rng
+from drake_bpo.model.task import load_task
+from drake_bpo.pipeline.timing import straight_line_time
+from drake_bpo.pipeline.validate import validate
 from tests.conftest import SIMPLE, first_pose, ik_feasible, needs_bpo24
 
 
@@ -244,7 +244,7 @@ def task66_solvers(first_wrist):
     the robot the reproducers were found with."""
     from dataclasses import replace
 
-    from drake_bpo.solver import SolverOptions
+    from drake_bpo.pipeline.solver import SolverOptions
 
     task = load_task(SIMPLE / "66.json")
     spec = robot_spec(module_set=first_wrist)

@@ -1,6 +1,6 @@
 """The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of the
 bundled example task, with a cheap analytic objective standing in for the task solver (SGD gets the
-task's real kinematics, ``drake_bpo.kinematics``, and nothing more: a test fails if any optimizer uses
+task's real kinematics, ``drake_bpo.pipeline.kinematics``, and nothing more: a test fails if any optimizer uses
 anything beyond the documented interface); then what is specific to the GA, BO, TPE and CMA-ES."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pydrake.math import RigidTransform
 
 from drake_bpo.optimizers.base import (TRACE_COLUMNS, Budget, Evaluation, make_optimizer, optimizer_class,
                                       optimizer_names, run)
-from drake_bpo.space import Space, make_space
-from drake_bpo.generate import example_task_path
-from drake_bpo.kinematics import Kinematics
+from drake_bpo.optimizers.space import Space, make_space
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.kinematics import Kinematics
 
 TASK_FILE = example_task_path("simple_0")
 NAMES = optimizer_names()
@@ -60,8 +60,8 @@ _KINEMATICS: list = []
 def kinematics():
     """The bundled task's kinematics (``TaskSolver.kinematics``), built once."""
     if not _KINEMATICS:
-        from drake_bpo.solver import TaskSolver
-        from drake_bpo.task import load_task
+        from drake_bpo.pipeline.solver import TaskSolver
+        from drake_bpo.model.task import load_task
 
         _KINEMATICS.append(TaskSolver(load_task(TASK_FILE)).kinematics)
     return _KINEMATICS[0]
@@ -75,7 +75,7 @@ def make(name: str, space: Space, seed: int, **params):
 
 @pytest.fixture(scope="module")
 def spaces() -> dict[str, Space]:
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(TASK_FILE)
     return {name: make_space(name, task) for name in SPACES}
@@ -579,7 +579,7 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
     import yaml
 
     from drake_bpo.errors import InputError
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump({key: value}))
@@ -589,7 +589,7 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
 
 
 def test_a_good_params_file_passes_its_values_through(tmp_path):
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text("lr: 0.1\nextra_postures: 1\nscreen_collisions: false\n")

@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.generate import example_task_path
-from drake_bpo.placements import (MountingError, RobustObjective, RobustSettings, distinct_top, perturb, robustness,
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.run.placements import (MountingError, RobustObjective, RobustSettings, distinct_top, perturb, robustness,
                                   row_params)
-from drake_bpo.solution import load_solution
-from drake_bpo.solver import TaskSolver
-from drake_bpo.space import make_space
-from drake_bpo.task import load_task
-from drake_bpo.task_run import read_trace
-from drake_bpo.validate import validate
+from drake_bpo.model.solution import load_solution
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.task import load_task
+from drake_bpo.run.task_run import read_trace
+from drake_bpo.pipeline.validate import validate
 
 TASK = example_task_path()
 CLI = [sys.executable, "-m", "drake_bpo.cli"]
@@ -195,8 +195,8 @@ def test_the_robust_score_is_the_cycle_time_plus_the_failed_share_of_the_penalty
 
 
 def test_sgd_runs_with_the_robust_objective_and_sees_its_score(task):
-    from drake_bpo.run_config import RunConfig
-    from drake_bpo.task_run import solve_task
+    from drake_bpo.run.run_config import RunConfig
+    from drake_bpo.run.task_run import solve_task
 
     config = RunConfig(optimizer="sgd", budget_s=4.0, seed=1, objective="robust", robust=RobustSettings(probes=2))
     result, solver = solve_task(task, config, quiet=True)

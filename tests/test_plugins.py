@@ -24,10 +24,10 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.errors import DrakeBpoError
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from drake_bpo.optimizers import base
 from drake_bpo.optimizers.base import ENTRY_POINT_GROUP, Evaluation, PluginError, make_optimizer, optimizer_names
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 from drake_bpo.study.grid import PLUGINS_ENV, load_plugins
 from tests.conftest import ROOT
 

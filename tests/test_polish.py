@@ -11,13 +11,13 @@ import sys
 import numpy as np
 import pytest
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from drake_bpo.optimizers.base import Budget, make_optimizer, run
 from drake_bpo.optimizers.polish import Polisher
-from drake_bpo.run_config import PolishSettings, RunConfig, run_config_from_json
-from drake_bpo.solver import TaskSolver
-from drake_bpo.space import make_space
-from drake_bpo.task import load_task
+from drake_bpo.run.run_config import PolishSettings, RunConfig, run_config_from_json
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.task import load_task
 
 #: the columns of a trace row that do not depend on the machine's speed
 SAME = ("eval", "cost", "success", "stage", "reason", "params", "best_cost", "score")
@@ -112,7 +112,7 @@ def test_polish_settings_are_checked_and_travel_with_the_run_configuration():
 
 
 def test_solve_polishes_by_default_and_polish_0_switches_it_off(tmp_path):
-    from drake_bpo.run_config import SOLVE_SHARE
+    from drake_bpo.run.run_config import SOLVE_SHARE
 
     def solve(*flags):
         out = tmp_path / "-".join(flags or ("default",))

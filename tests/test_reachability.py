@@ -1,4 +1,4 @@
-"""The reachability precheck (drake_bpo.reachability): the geometry rigid to the TCP found from the
+"""The reachability precheck (drake_bpo.pipeline.reachability): the geometry rigid to the TCP found from the
 kinematics, its clearance at the goal poses, and solve/bench/inspect stopping on an unreachable goal.
 Real scenes, real tasks written to disk, the real CLI."""
 
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.reachability import INFLUENCE, precheck, tcp_rigid_geometries
-from drake_bpo.scene import Scene
-from drake_bpo.solver import TaskSolver
-from drake_bpo.task import load_task
+from drake_bpo.pipeline.reachability import INFLUENCE, precheck, tcp_rigid_geometries
+from drake_bpo.geometry.scene import Scene
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.model.task import load_task
 from tests.conftest import ROOT, box_task_dict
 
 NEEDED = 0.012  # the solver's planning clearance [m]
@@ -37,7 +37,7 @@ def _task(tmp_path, boxes, name="task", tolerance=None):
 
 @pytest.fixture(scope="module")
 def scene():
-    from drake_bpo.generate import example_task_path
+    from drake_bpo.model.generate import example_task_path
 
     return Scene(load_task(example_task_path()))
 

@@ -1,4 +1,4 @@
-"""The report page of a solve folder (drake_bpo.report_page, ``drake-bpo view FOLDER``): built from a real
+"""The report page of a solve folder (drake_bpo.views.report_page, ``drake-bpo view FOLDER``): built from a real
 ``drake-bpo solve --report`` run on the bundled example task (its own placements), and from a copy whose
 ``placements`` are rebuilt from real evaluations to cover what a short run may not give (a turned base,
 a placement without robustness), then read back: self-contained, the table's numbers those of run.json,
@@ -23,9 +23,9 @@ import pytest
 
 from drake_bpo.cli import main
 from drake_bpo.errors import InputError
-from drake_bpo.generate import example_task_path
-from drake_bpo.report_page import REPORT_FILE, write_report
-from drake_bpo.task_run import read_trace
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.views.report_page import REPORT_FILE, write_report
+from drake_bpo.run.task_run import read_trace
 
 CHROMIUM = Path("/usr/bin/chromium")
 BUDGET = "4"  # s CPU of the solve
@@ -77,7 +77,7 @@ def _robustness(solver, result, seed: int) -> dict:
 
 
 def _entry(rank, result, evaluation, best_cost, solution, report, robustness) -> dict:
-    from drake_bpo.space import rotation_to_rotvec
+    from drake_bpo.optimizers.space import rotation_to_rotvec
 
     return {"rank": rank, "cost_s": result.cost, "score_s": result.cost, "eval": evaluation,
             "base_params": result.X_WB.translation().tolist(),
@@ -95,10 +95,10 @@ def placed(solved, tmp_path_factory) -> Path:
     about z (rotated; no robustness), each with its solution file written and validated."""
     from pydrake.math import RigidTransform, RotationMatrix
 
-    from drake_bpo.solution import load_solution, write_solution
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.model.solution import load_solution, write_solution
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     folder = tmp_path_factory.mktemp("placed") / "run"
     shutil.copytree(solved, folder)
@@ -329,7 +329,7 @@ def _transforms(messages: list[bytes]) -> dict[str, np.ndarray]:
 
 
 def test_ghost_bases_of_the_alternatives_are_in_the_scene(page, placed):
-    from drake_bpo.space import pose_from_xyz_rotvec
+    from drake_bpo.optimizers.space import pose_from_xyz_rotvec
 
     run = json.loads((placed / "run.json").read_text())
     scene = _srcdoc(_parse(page.read_text(encoding="utf-8")))
@@ -344,7 +344,7 @@ def test_ghost_bases_of_the_alternatives_are_in_the_scene(page, placed):
         assert poses[f"{path}/module/105_body"] == pytest.approx(X_WB, abs=1e-9)
     assert not any(b"/drake_bpo/ghost_bases/rank_1" in m for m in messages)  # the robot stands at rank 1
     (animation,) = [m for m in messages if b"set_animation" in m]
-    assert b"/drake_bpo/robot/" in animation and b"ghost_bases" not in animation
+    assert b"/drake_bpo/model/robot/" in animation and b"ghost_bases" not in animation
 
 
 def test_ghost_base_stands_at_its_pose():
@@ -352,8 +352,8 @@ def test_ghost_base_stands_at_its_pose():
     the robot is not drawn by it."""
     from pydrake.math import RigidTransform, RollPitchYaw
 
-    from drake_bpo.task import load_task
-    from drake_bpo.viz import PATHS, Viewer, new_meshcat
+    from drake_bpo.model.task import load_task
+    from drake_bpo.views.viz import PATHS, Viewer, new_meshcat
 
     viewer = Viewer(load_task(example_task_path()), meshcat=new_meshcat(0, quiet=True))
     X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.2, -0.1, 0.05])
@@ -383,7 +383,7 @@ def test_the_solve_reports_its_own_placements(solved):
 def test_folder_without_placements(solved, tmp_path):
     """A folder of an older solve (run.json without placements): one row from best_cost_s and valid, at
     solution.json's base, no ghosts."""
-    from drake_bpo.solution import load_solution
+    from drake_bpo.model.solution import load_solution
 
     old = tmp_path / "old"
     shutil.copytree(solved, old)

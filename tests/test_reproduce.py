@@ -1,4 +1,4 @@
-"""Every result reproduces from its own files (drake_bpo.run_config): ``evaluate --base-of`` and
+"""Every result reproduces from its own files (drake_bpo.run.run_config): ``evaluate --base-of`` and
 ``robustness`` re-evaluate a solution with its run's settings and robot, ``solve --config`` reruns a run,
 benchmark and tuning records carry the same configuration, and each names the versions that made it.
 Real runs of the real CLI, each in a fresh process. Costs in s."""
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 
 #: how closely a re-evaluation in another process must give a solution's cost [s]
 REPRODUCE_S = 1e-6
@@ -152,7 +152,7 @@ def test_solve_config_reruns_a_run_row_for_row(tmp_path):
     fewer = cli("solve", "--config", first / "run.json", "--out", tmp_path / "fewer", "--max-evals", "5",
                 "--no-progress")
     assert fewer.returncode in (0, 1), fewer.stderr
-    from drake_bpo.run_config import PolishSettings
+    from drake_bpo.run.run_config import PolishSettings
 
     searched = PolishSettings(share=run["config"]["polish"]["share"]).search_evals(5)
     assert [r["phase"] for r in rows[:searched]] == ["search"] * searched
@@ -179,7 +179,7 @@ def test_a_bad_configuration_names_the_file_and_the_field(tmp_path):
 def test_run_json_and_a_benchmark_record_carry_the_configuration_and_the_versions(tmp_path):
     from importlib import metadata
 
-    from drake_bpo.run_config import load_run_config, versions
+    from drake_bpo.run.run_config import load_run_config, versions
     from drake_bpo.study.grid import RunSpec
     from drake_bpo.study.records import run_dir, run_one
 

@@ -18,9 +18,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_bpo import robot as rb
+from drake_bpo.model import robot as rb
 from drake_bpo.errors import RobotError
-from drake_bpo.robot import STUDY_ORDER, Robot, add_robot, export_urdf, load_module_set, models_dir, robot_spec
+from drake_bpo.model.robot import STUDY_ORDER, Robot, add_robot, export_urdf, load_module_set, models_dir, robot_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -139,7 +139,7 @@ def _plant_with_geometry(load):
 
 @pytest.fixture(scope="module")
 def original(robot):
-    """The built-in assembly (drake_bpo.robot.add_robot), with its geometry."""
+    """The built-in assembly (drake_bpo.model.robot.add_robot), with its geometry."""
     return _plant_with_geometry(lambda plant: add_robot(plant, robot.spec))
 
 

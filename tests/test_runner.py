@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 
 from drake_bpo.errors import InputError
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from drake_bpo.study.runner import (PLUGINS_ENV, RunSpec, default_failure_cost, expand_tasks, load_evaluations,
                                     load_runs, parse_seeds, run_grid, task_set)
 from tests.conftest import ROOT
@@ -157,9 +157,9 @@ def test_seeds_tasks_and_run_ids(tmp_path):
 
 # ---- a real grid ------------------------------------------------------------------------------------------
 def test_tiny_grid_end_to_end(tiny_grid):
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     specs, out, runs = tiny_grid
     assert list(runs["run_id"]) == [s.run_id for s in specs]

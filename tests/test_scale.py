@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from drake_bpo.generate import example_task_path, hidden_base
-from drake_bpo.scene import PROGRESS_OBSTACLES, Scene, bounding_radius
-from drake_bpo.task import task_from_dict
+from drake_bpo.model.generate import example_task_path, hidden_base
+from drake_bpo.geometry.scene import PROGRESS_OBSTACLES, Scene, bounding_radius
+from drake_bpo.model.task import task_from_dict
 from tests.conftest import box_task_dict
 
 BASE_BOX = (np.full(3, -1.0), np.full(3, 1.0))  # m: box_task_dict's basePlacement box

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_bpo.robot import Robot
-from drake_bpo.scene import Scene
-from drake_bpo.task import task_from_dict
+from drake_bpo.model.robot import Robot
+from drake_bpo.geometry.scene import Scene
+from drake_bpo.model.task import task_from_dict
 from tests.conftest import SIMPLE, box_task_dict, needs_bpo24
 
 
@@ -102,7 +102,7 @@ def test_gravity_torque_of_the_stretched_arm_is_plausible():
 
 @needs_bpo24
 def test_a_bpo24_scene_builds_with_its_obstacles():
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(SIMPLE / "0.json")
     scene = Scene(task)

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from drake_bpo.optimizers import Budget, make_optimizer, run
 from drake_bpo.optimizers.sgd import delta_and_gradient, pose_distance
-from drake_bpo.solver import TaskSolver
-from drake_bpo.space import make_space
-from drake_bpo.task import load_task
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.task import load_task
 from tests.conftest import first_pose, ik_feasible
 
 
@@ -56,7 +56,7 @@ def test_ik_steps_reach_a_reachable_goal(solver):
 
 
 def test_sgd_run_is_deterministic_and_finds_a_valid_success(solver):
-    from drake_bpo.validate import validate
+    from drake_bpo.pipeline.validate import validate
 
     def candidates(seed):
         opt = make_optimizer("sgd", make_space("xyz", solver.task), seed=seed, kinematics=solver.kinematics)

@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.solution: the CoBRA solution writer/reader, on the published BPO24 solution."""
+"""Tests of drake_bpo.model.solution: the CoBRA solution writer/reader, on the published BPO24 solution."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_bpo.errors import SolutionError, UnsupportedError
-from drake_bpo.solution import Solution, load_solution, solution_to_dict, write_solution
-from drake_bpo.task import load_task
+from drake_bpo.model.solution import Solution, load_solution, solution_to_dict, write_solution
+from drake_bpo.model.task import load_task
 from tests.conftest import BPO24
 
 EXAMPLE = BPO24 / "paper_results/sol_edge_case.json"

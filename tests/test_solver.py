@@ -12,11 +12,11 @@ import pytest
 from pydrake.math import RigidTransform
 
 from drake_bpo.errors import UnsupportedError
-from drake_bpo.generate import example_task_path
-from drake_bpo.solution import load_solution, write_solution
-from drake_bpo.solver import STAGES, TaskSolver
-from drake_bpo.task import load_task
-from drake_bpo.validate import validate
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.model.solution import load_solution, write_solution
+from drake_bpo.pipeline.solver import STAGES, TaskSolver
+from drake_bpo.model.task import load_task
+from drake_bpo.pipeline.validate import validate
 from tests.conftest import BPO24, SIMPLE, first_success, needs_bpo24
 
 
@@ -121,7 +121,7 @@ def test_the_validator_rejects_a_wrong_cost(solved):
 
 
 def test_early_stages_reject_with_their_reason():
-    from drake_bpo.task import task_from_dict
+    from drake_bpo.model.task import task_from_dict
     from tests.conftest import box_task_dict
 
     # One goal at (0.8, 0, 0.5); a cube at (0, 0.6, 0).
@@ -186,8 +186,8 @@ def _hard_example_success(goal_order: str = "task", order=None):
     with the given solver goal order and, if ``order`` is given, that order required by the task."""
     import json
 
-    from drake_bpo.solver import SolverOptions
-    from drake_bpo.task import task_from_dict
+    from drake_bpo.pipeline.solver import SolverOptions
+    from drake_bpo.model.task import task_from_dict
 
     data = json.loads(example_task_path("hard_0").read_text())
     if order is not None:
@@ -207,7 +207,7 @@ def _hard_example_success(goal_order: str = "task", order=None):
 def test_a_free_goal_order_is_chosen_and_never_slower_on_straight_tours():
     task, solver, free = _hard_example_success("task")
     assert validate(task, free.to_solution(solver)).valid
-    from drake_bpo.solver import SolverOptions
+    from drake_bpo.pipeline.solver import SolverOptions
 
     file_order = TaskSolver(task, options=SolverOptions(goal_order="file")).evaluate(free.X_WB)
     assert file_order.order == [g.id for g in task.ordered_goals()]
@@ -233,7 +233,7 @@ def _with_cube(task_path, centre_W, size: float, tmp_path):
     """The task file at ``task_path`` plus a cube of edge ``size`` [m] centred at ``centre_W``."""
     import json
 
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     d = json.loads(task_path.read_text())
     c = [float(v) for v in centre_W]

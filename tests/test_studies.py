@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from tests.conftest import SIMPLE, needs_bpo24
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,7 +88,7 @@ def test_motion_failures_replays_bench_solvers_draws():
     bench_solver evaluated."""
     import numpy as np
 
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
     from motion_failures import replay_bases, success_sample
 
     df = pd.DataFrame({"task": [0, 0, 1], "sample": [0, 1, 0], "stage": ["done", "motion", "done"],
@@ -103,7 +103,7 @@ def test_motion_failures_replays_bench_solvers_draws():
 
 
 def test_bench_robot_runs_both_robots_and_prints_its_figures(tmp_path):
-    from drake_bpo.urdf_robot import example_robots
+    from drake_bpo.model.urdf_robot import example_robots
 
     if example_robots() is None:
         import pytest

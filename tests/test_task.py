@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.task: the task model and the CoBRA task reader/writer, on the BPO24 task files."""
+"""Tests of drake_bpo.model.task: the task model and the CoBRA task reader/writer, on the BPO24 task files."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_bpo.errors import TaskError, UnsupportedError
-from drake_bpo.goals import (
+from drake_bpo.model.goals import (
     GoalFields,
     goal_type,
     goal_type_names,
@@ -21,8 +21,8 @@ from drake_bpo.goals import (
     supported_goal_types,
     unsupported_reason,
 )
-from drake_bpo.jsonio import pose_from_json, pose_to_json
-from drake_bpo.task import (
+from drake_bpo.model.jsonio import pose_from_json, pose_to_json
+from drake_bpo.model.task import (
     GOAL_TYPES,
     SUPPORTED_GOAL_TYPES,
     BasePlacement,

@@ -1,14 +1,14 @@
-"""One run path: ``solve`` and ``bench`` perform a run the same way (drake_bpo.task_run) and report the same
+"""One run path: ``solve`` and ``bench`` perform a run the same way (drake_bpo.run.task_run) and report the same
 figures for it."""
 
 from __future__ import annotations
 
 import math
 
-from drake_bpo.generate import example_task_path
-from drake_bpo.task import load_task
-from drake_bpo.run_config import RunConfig
-from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.model.task import load_task
+from drake_bpo.run.run_config import RunConfig
+from drake_bpo.run.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
 
 def test_run_task_writes_trace_and_a_validated_solution(tmp_path):
@@ -47,7 +47,7 @@ def test_read_trace_types_the_rows_and_keeps_what_a_killed_run_wrote(tmp_path):
     import pytest
 
     from drake_bpo.errors import InputError
-    from drake_bpo.task_run import read_trace
+    from drake_bpo.run.task_run import read_trace
 
     task = load_task(example_task_path("simple_1"))
     # counted in evaluations, not cut by a budget a loaded machine spends on building the scene
@@ -72,7 +72,7 @@ def test_read_trace_names_the_column_it_cannot_read_and_takes_an_older_trace_wit
     import pytest
 
     from drake_bpo.errors import InputError
-    from drake_bpo.task_run import read_trace
+    from drake_bpo.run.task_run import read_trace
 
     header = "eval,cpu_time,cost,success,stage,reason,params"
     good = "0,0.5,9.25,True,done,,0.1 0.2 0.3"

@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.timing: closed-form straight-line times, the analytic profile, Drake Toppra on
+"""Tests of drake_bpo.pipeline.timing: closed-form straight-line times, the analytic profile, Drake Toppra on
 straight and curved paths (with and without torque limits), and the sampled cycle."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from drake_bpo import timing as tm
-from drake_bpo.robot import Limits
+from drake_bpo.pipeline import timing as tm
+from drake_bpo.model.robot import Limits
 from tests.conftest import NO_BPO24, SIMPLE, bpo24_available
 
 TASK = SIMPLE / "0.json"
@@ -24,8 +24,8 @@ def scene():
     ignores obstacles, and this keeps these tests independent of the obstacle geometry code."""
     if not bpo24_available():
         pytest.skip(f"{NO_BPO24} (its task 3g_3o/0 gives the scene)")
-    from drake_bpo.scene import Scene
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.model.task import load_task
 
     return Scene(replace(load_task(TASK), obstacles=()))
 
@@ -355,10 +355,10 @@ def test_a_smoothed_via_path_that_cannot_be_timed_falls_back_to_its_vias(X_WB):
     torque than J2 has) is timed as the straight via path it smooths, resting at the via."""
     from pydrake.trajectories import PiecewisePolynomial
 
-    from drake_bpo.generate import example_task_path
-    from drake_bpo.motion import Method, MotionResult, Piece
-    from drake_bpo.scene import Scene
-    from drake_bpo.task import load_task
+    from drake_bpo.model.generate import example_task_path
+    from drake_bpo.pipeline.motion import Method, MotionResult, Piece
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.model.task import load_task
 
     weak = Scene(replace(load_task(example_task_path("simple_0")), obstacles=()))
     weak.limits = replace(weak.limits, tau_max=np.array([180.0, 60.0, 180.0, 40.0, 40.0, 40.0]))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_bpo.generate import example_task_path
+from drake_bpo.model.generate import example_task_path
 from drake_bpo.optimizers.bo import ACQ_OPTIMIZERS as BO_ACQ_OPTIMIZERS
 from drake_bpo.optimizers.bo import ASK_STRATEGIES as BO_ASK_STRATEGIES
 from drake_bpo.optimizers.bo import INITIAL_POINT_GENERATORS as BO_INITIAL_POINT_GENERATORS
@@ -111,7 +111,7 @@ def test_unknown_optimizer_has_no_space():
 
 @pytest.fixture(scope="module")
 def space_and_solver():
-    from drake_bpo.space import make_space
+    from drake_bpo.optimizers.space import make_space
 
     task, solver = task_solver(TASKS[0], tuning_config("random", "xyz", 0.3, 20.0, 1))
     return make_space("xyz", task), solver
@@ -139,7 +139,7 @@ def test_every_sampled_set_is_accepted_by_the_optimizer(optimizer, space_and_sol
 
 # ---- a tiny real tuning run ----------------------------------------------------------------------------
 def test_tiny_sgd_tuning_end_to_end(tmp_path):
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     storage = f"sqlite:///{tmp_path / 'study.db'}"
     study = tune("sgd", TASKS, trials=3, budget_s=1.0, storage=storage, study_name="tiny", seed=3, out_dir=tmp_path)

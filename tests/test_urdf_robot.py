@@ -1,4 +1,4 @@
-"""Your own arm (drake_bpo.urdf_robot): real arm descriptions from PyPI's example-robot-data (UR10 and
+"""Your own arm (drake_bpo.model.urdf_robot): real arm descriptions from PyPI's example-robot-data (UR10 and
 Kinova's 6-axis Jaco 2, whose collision meshes are Collada files Drake cannot read), small URDF files
 written here for the errors, and the project's own exported modular robot reloaded through --robot
 against the built-in assembly."""
@@ -19,16 +19,16 @@ from pydrake.geometry import Mesh
 from pydrake.math import RigidTransform
 
 from drake_bpo.errors import RobotError, UnsupportedError
-from drake_bpo.generate import example_task_path
-from drake_bpo.ik import wrist_kind
-from drake_bpo.robot import Robot, export_urdf, robot_spec
-from drake_bpo.scene import Scene
-from drake_bpo.solution import load_solution, write_solution
-from drake_bpo.solver import TaskSolver
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.ik import wrist_kind
+from drake_bpo.model.robot import Robot, export_urdf, robot_spec
+from drake_bpo.geometry.scene import Scene
+from drake_bpo.model.solution import load_solution, write_solution
+from drake_bpo.pipeline.solver import TaskSolver
 from drake_bpo.study.runner import RunSpec
-from drake_bpo.task import load_task
-from drake_bpo.urdf_robot import ASSUMED_RAMP_S, example_robots, load_robot
-from drake_bpo.validate import validate
+from drake_bpo.model.task import load_task
+from drake_bpo.model.urdf_robot import ASSUMED_RAMP_S, example_robots, load_robot
+from drake_bpo.pipeline.validate import validate
 from tests.conftest import box_task_dict, first_pose, ik_feasible
 from tests.test_ik import assert_no_posture_missed
 

@@ -14,10 +14,10 @@ import pytest
 
 from drake_bpo.cli import main
 from drake_bpo.errors import DrakeBpoError, InputError, SolutionError
-from drake_bpo.generate import example_task_path
-from drake_bpo.solution import write_solution
-from drake_bpo.task import load_task
-from drake_bpo.viz import PATHS, Viewer, new_meshcat, write_html
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.model.solution import write_solution
+from drake_bpo.model.task import load_task
+from drake_bpo.views.viz import PATHS, Viewer, new_meshcat, write_html
 from tests.conftest import first_success
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -99,7 +99,7 @@ def test_static_html_is_self_contained_and_animated(page, solved):
     messages = _messages(html)
     assert any(b"/drake_bpo/obstacles/" in m and b"set_object" in m for m in messages)
     (animation,) = [m for m in messages if b"set_animation" in m]
-    bodies = set(re.findall(rb"/drake_bpo/robot/[\w.-]+/[\w.-]+", animation))
+    bodies = set(re.findall(rb"/drake_bpo/model/robot/[\w.-]+/[\w.-]+", animation))
     assert len(bodies) >= 5, bodies  # every module's bodies move
     frames = animation.count(b"\xa4time")  # msgpack key "time": one per keyframe and track
     assert frames >= solution.duration * 30 * len(bodies), (frames, solution.duration)

@@ -40,15 +40,15 @@ from drake_bpo.study.runner import expand_tasks
 
 
 def _default_task() -> Path:
-    from drake_bpo.generate import example_task_path
+    from drake_bpo.model.generate import example_task_path
 
     return example_task_path()
 
 
 # ---- inspect ------------------------------------------------------------------------------------------
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from drake_bpo.robot import Robot
-    from drake_bpo.task import load_task
+    from drake_bpo.model.robot import Robot
+    from drake_bpo.model.task import load_task
 
     robot = robot_of(args)
     if robot is not None:
@@ -71,8 +71,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 def _reach_report(task, robot, args: argparse.Namespace) -> str:
     """``inspect --reach``: the reachability precheck of the solver's scene, one line per goal."""
-    from drake_bpo.meshes import prepare
-    from drake_bpo.run_config import build_solver, from_args
+    from drake_bpo.geometry.meshes import prepare
+    from drake_bpo.run.run_config import build_solver, from_args
 
     task.require_supported()
     prepare(task, say=say)
@@ -84,7 +84,7 @@ def _reach_report(task, robot, args: argparse.Namespace) -> str:
 
 # ---- robot --------------------------------------------------------------------------------------------
 def cmd_robot(args: argparse.Namespace) -> int:
-    from drake_bpo.robot import Robot, export_urdf, limits_path, load_module_set, robot_spec
+    from drake_bpo.model.robot import Robot, export_urdf, limits_path, load_module_set, robot_spec
 
     ms = load_module_set(args.module_set) if args.module_set else None
     spec = robot_spec(args.modules, ms, source="--modules")
@@ -107,8 +107,8 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
 # ---- prepare ------------------------------------------------------------------------------------------
 def cmd_prepare(args: argparse.Namespace) -> int:
-    from drake_bpo.meshes import prepare
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.meshes import prepare
+    from drake_bpo.model.task import load_task
 
     failed = 0
     for path in expand_tasks(args.tasks):
@@ -127,10 +127,10 @@ def cmd_prepare(args: argparse.Namespace) -> int:
 
 # ---- evaluate -----------------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from drake_bpo.meshes import prepare
-    from drake_bpo.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
-    from drake_bpo.solution import load_solution, write_solution
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.meshes import prepare
+    from drake_bpo.run.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
+    from drake_bpo.model.solution import load_solution, write_solution
+    from drake_bpo.model.task import load_task
 
     problem = (usage_problem(failure_cost=args.failure_cost) or (base_problem(args.base) if args.base else "")
                or (replace_problem(args.out, "--out", args.overwrite) if args.out is not None else ""))
@@ -148,7 +148,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if solution is not None:
         X_WB = solution.X_WB
     else:
-        from drake_bpo.space import pose_from_xyz_rotvec
+        from drake_bpo.optimizers.space import pose_from_xyz_rotvec
 
         X_WB = pose_from_xyz_rotvec(args.base)  # checked by base_problem above
     result = solver.evaluate(X_WB)
@@ -171,10 +171,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 # ---- validate -----------------------------------------------------------------------------------------
 def cmd_validate(args: argparse.Namespace) -> int:
-    from drake_bpo.scene import DEFAULT_MARGIN
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.geometry.scene import DEFAULT_MARGIN
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     task = load_task(args.task)
     solution = load_solution(args.solution)
@@ -186,11 +186,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 # ---- robustness ---------------------------------------------------------------------------------------
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from drake_bpo.meshes import prepare
-    from drake_bpo.placements import robustness, robustness_text
-    from drake_bpo.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.meshes import prepare
+    from drake_bpo.run.placements import robustness, robustness_text
+    from drake_bpo.run.run_config import SOLUTION_CONFIG_KEY, build_solver, describe_reevaluation, reevaluation_config
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
 
     task = load_task(args.task)
     solution = load_solution(args.solution)
@@ -225,7 +225,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 def _checked_solution(file: Path, solution, robot):
     """The robot to move ``solution`` with (``robot``, else its module order); InputError naming
     ``file`` when it was made for another robot, as ``validate`` says it."""
-    from drake_bpo.validate import robot_of_solution
+    from drake_bpo.pipeline.validate import robot_of_solution
 
     spec, why = robot_of_solution(solution, robot)
     if why:
@@ -239,7 +239,7 @@ def _checked_trajectory(file: Path, solution, scene) -> None:
     sample)."""
     import numpy as np
 
-    from drake_bpo.validate import shape_problem, step_problem
+    from drake_bpo.pipeline.validate import shape_problem, step_problem
 
     why = shape_problem(solution, scene.num_joints)
     if why:
@@ -256,7 +256,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return solve_cli(args)
 
 
-# ---- studies and views: one file each in drake_bpo/cli/, the work in drake_bpo.study and drake_bpo.viz ------
+# ---- studies and views: one file each in drake_bpo/cli/, the work in drake_bpo.study and drake_bpo.views.viz ------
 def cmd_bench(args: argparse.Namespace) -> int:
     return bench_cli(args)
 
@@ -322,8 +322,8 @@ MAX_BOOTSTRAP = 100_000
 
 def _mounting_error_arguments(s: argparse.ArgumentParser) -> None:
     """--position-error and --angle-error: the mounting error of the robustness check and the robust
-    objective (drake_bpo.placements.MountingError)."""
-    from drake_bpo.placements import ANGLE_ERROR_DEG, MAX_ANGLE_ERROR_DEG, MAX_POSITION_ERROR_M, POSITION_ERROR_M
+    objective (drake_bpo.run.placements.MountingError)."""
+    from drake_bpo.run.placements import ANGLE_ERROR_DEG, MAX_ANGLE_ERROR_DEG, MAX_POSITION_ERROR_M, POSITION_ERROR_M
 
     s.add_argument("--position-error", type=_at_most(MAX_POSITION_ERROR_M, "m"), default=POSITION_ERROR_M, metavar="M",
                    help=f"mounting error: each world coordinate of the base origin off by up to ±M m "
@@ -334,8 +334,8 @@ def _mounting_error_arguments(s: argparse.ArgumentParser) -> None:
 
 
 def _placement_arguments(s: argparse.ArgumentParser) -> None:
-    """solve's --top, --robust-*, --objective (drake_bpo.placements)."""
-    from drake_bpo import placements as pl
+    """solve's --top, --robust-*, --objective (drake_bpo.run.placements)."""
+    from drake_bpo.run import placements as pl
 
     s.add_argument("--top", type=_whole(1, pl.MAX_TOP), default=pl.TOP_K, metavar="K",
                    help=f"report the K best pairwise distinct bases of the run, solution_2.json ... for the "
@@ -363,7 +363,7 @@ def _placement_arguments(s: argparse.ArgumentParser) -> None:
 
 
 def _robot_arguments(s: argparse.ArgumentParser) -> None:
-    """--robot, --tcp, --limits, --package-path: your own arm from a URDF file (drake_bpo.urdf_robot)."""
+    """--robot, --tcp, --limits, --package-path: your own arm from a URDF file (drake_bpo.model.urdf_robot)."""
     g = s.add_argument_group("your own arm (default: the study's modular robot)")
     g.add_argument("--robot", type=Path, default=None, metavar="FILE.urdf",
                    help="a 6-axis arm's URDF file instead of the modular robot")
@@ -398,7 +398,7 @@ _step_fraction = _checked(float, "a fraction", lambda v: 0 < v <= 1, "a fraction
 
 
 def _polish_arguments(s: argparse.ArgumentParser, default: float, default_says: str) -> None:
-    from drake_bpo.run_config import SIGMA
+    from drake_bpo.run.run_config import SIGMA
 
     s.add_argument("--polish", type=_share, default=default, metavar="SHARE",
                    help=f"spend the last SHARE of the budget descending around the best base so far (CMA-ES "
@@ -493,7 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--report", action="store_true", help="also write the report page DIR/report.html (as drake-bpo "
                    "view DIR does)")
     _goal_order_argument(s)
-    from drake_bpo.run_config import SOLVE_SHARE
+    from drake_bpo.run.run_config import SOLVE_SHARE
 
     _polish_arguments(s, SOLVE_SHARE, f"default {SOLVE_SHARE:g}, tuned on the BPO24 tuning tasks")
     s.add_argument("--best-known", type=Path, default=None, metavar="FILE.csv",
@@ -507,7 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
                                           "feasibility and cycle time, and the unchanged trajectory")
     s.add_argument("task", type=Path)
     s.add_argument("solution", type=Path)
-    from drake_bpo.placements import MAX_ROBUST_SAMPLES, ROBUST_SAMPLES
+    from drake_bpo.run.placements import MAX_ROBUST_SAMPLES, ROBUST_SAMPLES
 
     s.add_argument("--samples", type=_whole(1, MAX_ROBUST_SAMPLES), default=ROBUST_SAMPLES, metavar="N",
                    help=f"mounting errors (default {ROBUST_SAMPLES}; at most {MAX_ROBUST_SAMPLES})")

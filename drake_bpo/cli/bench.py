@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from drake_bpo.cli.common import robot_arguments, robot_of, usage_error, usage_problem
-from drake_bpo.config import load_solver_settings, params_for
+from drake_bpo.run.config import load_solver_settings, params_for
 from drake_bpo.errors import InputError
 from drake_bpo.files import folder_problem
 from drake_bpo.study.executors import run_grid

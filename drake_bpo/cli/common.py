@@ -8,11 +8,11 @@ from pathlib import Path
 
 from drake_bpo.console import say
 
-# drake_bpo.urdf_robot (Drake) is imported inside robot_of: importing the CLI stays light
+# drake_bpo.model.urdf_robot (Drake) is imported inside robot_of: importing the CLI stays light
 
 
 def robot_arguments(args) -> dict:
-    """The :func:`drake_bpo.urdf_robot.load_robot` arguments of a command's ``--robot``, ``--tcp``,
+    """The :func:`drake_bpo.model.urdf_robot.load_robot` arguments of a command's ``--robot``, ``--tcp``,
     ``--limits`` and ``--package-path`` ({} without ``--robot``: the study's modular robot)."""
     path = getattr(args, "robot", None)
     if path is None:
@@ -29,7 +29,7 @@ def robot_of(args):
     kw = robot_arguments(args)
     if not kw:
         return None
-    from drake_bpo.urdf_robot import load_robot
+    from drake_bpo.model.urdf_robot import load_robot
 
     robot = load_robot(**kw)
     for line in robot.assumptions:

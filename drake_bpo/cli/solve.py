@@ -1,5 +1,5 @@
-"""``drake-bpo solve``: one optimizer on one task (``drake_bpo.task_run``), then the placements an
-integrator acts on (``drake_bpo.placements``), printed and written to the output folder."""
+"""``drake-bpo solve``: one optimizer on one task (``drake_bpo.run.task_run``), then the placements an
+integrator acts on (``drake_bpo.run.placements``), printed and written to the output folder."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 from drake_bpo.cli.common import say, usage_error, usage_problem
 from drake_bpo.errors import DrakeBpoError
 from drake_bpo.files import FolderLock, folder_problem, signals_deferred
-from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
+from drake_bpo.run.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
 # the modules that load Drake or numpy are imported inside the functions: the CLI imports light
 
@@ -71,7 +71,7 @@ def output_folder(given: Path | None, default: Path, *, overwrite: bool = False)
 def earlier_files(out: Path) -> list[str]:
     """The names of the files in ``out`` that a ``solve`` writes (and so would replace): run.json,
     trace.csv, solution.json, the alternatives solution_2.json …, report.html."""
-    from drake_bpo.report_page import REPORT_FILE
+    from drake_bpo.views.report_page import REPORT_FILE
 
     if not out.is_dir():
         return []
@@ -94,12 +94,12 @@ CONFIG_OVERRIDES = {"max_evals": "max_evals", "budget": "budget_s"}
 
 
 def solve_config(args, prog: str):
-    """The run configuration of ``solve``'s arguments (``drake_bpo.run_config.from_args``), or of
+    """The run configuration of ``solve``'s arguments (``drake_bpo.run.run_config.from_args``), or of
     ``--config FILE`` with ``--max-evals`` and ``--budget`` given beside it; a str saying what is wrong
     with the command line (another setting given beside ``--config``)."""
     from dataclasses import replace
 
-    from drake_bpo.run_config import from_args, load_run_config
+    from drake_bpo.run.run_config import from_args, load_run_config
 
     if args.config is None:
         return from_args(args).check(args.params)
@@ -137,7 +137,7 @@ def solve_cli(args) -> int:
     task_file = config.task or str(task_path_of(config))
     task.require_supported()
     if getattr(args, "best_known", None) is not None:  # a bad table fails now, not after the budget
-        from drake_bpo.best_known import read_table
+        from drake_bpo.study.best_known import read_table
 
         args.best_known_table = read_table(args.best_known)
     claimed = output_folder(args.out, default_solve_folder(Path(task_file), config.optimizer, config.space,
@@ -158,7 +158,7 @@ def _solve_locked(args, config, task, task_file: str, out: Path, prog: str) -> i
     leaves run.json: in the search, the run keeps its best so far; before or after it (the setup, the
     validation, the alternatives and their robustness, the report page), run.json records what was done
     and ``interrupted`` names the stage cut short (:func:`record_interrupted`)."""
-    from drake_bpo.run_config import versions
+    from drake_bpo.run.run_config import versions
 
     progress = (not args.no_progress) and sys.stderr.isatty()
     print(f"task {task.id} ({task_file}); optimizer {config.optimizer}, space {config.space}, "
@@ -193,7 +193,7 @@ def record_interrupted(out: Path, summary: dict[str, Any], stage: str) -> None:
     setup or the validation of its best; "placements": the alternatives, their robustness or the report
     page): ``summary`` with ``interrupted`` the stage; where the search had not returned, ``stopped``
     "interrupted" and the evaluations and success that trace.csv holds."""
-    from drake_bpo.task_run import read_trace
+    from drake_bpo.run.task_run import read_trace
 
     summary = {**summary, "interrupted": stage}
     if "evaluations" not in summary:
@@ -242,7 +242,7 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
           f"validator: {'valid' if report.valid else 'INVALID'}")
     if getattr(args, "best_known_table", None) is not None:
-        from drake_bpo.best_known import gap_line
+        from drake_bpo.study.best_known import gap_line
 
         print(gap_line(args.best_known_table, task.id, config, float(best.cost)))
     write_run_json(out, summary)  # the record of the search, before the placements stage
@@ -252,7 +252,7 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
     extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
     print(f"wrote {out / SOLUTION_FILE}{extra}, {out / TRACE_FILE}, {out / 'run.json'}")
     if args.report:  # solve --report: the report page, from the files just written
-        from drake_bpo.report_page import write_report
+        from drake_bpo.views.report_page import write_report
 
         print(f"wrote {write_report(out, task=task)}")
     return 0 if report.valid else 1
@@ -261,7 +261,7 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
 def write_run_json(out: Path, summary: dict[str, Any]) -> None:
     """``run.json``: the run's settings and figures (atomically: a killed solve never leaves half a file;
     with SIGINT and SIGTERM held back meanwhile: a second Ctrl-C cannot cut the record short)."""
-    from drake_bpo.jsonio import write_json_atomic
+    from drake_bpo.model.jsonio import write_json_atomic
 
     with signals_deferred():
         write_json_atomic(out / "run.json", summary)
@@ -269,7 +269,7 @@ def write_run_json(out: Path, summary: dict[str, Any]) -> None:
 
 def task_path_of(config) -> Path:
     """The task file of a configuration (None: the bundled example)."""
-    from drake_bpo.generate import example_task_path
+    from drake_bpo.model.generate import example_task_path
 
     return Path(config.task) if config.task else example_task_path()
 
@@ -278,8 +278,8 @@ def solve_placements(config, task, solver, result, best, solution, report, out: 
     """``solve``'s placements (after the budget): the ``--top`` distinct best bases of the trace, the
     alternatives' solutions written and validated, the robustness of each; printed as a table, returned
     as run.json's ``placements`` and ``top`` keys."""
-    from drake_bpo.placements import alternatives, distinct_top, placement_of, placements_table, robustness
-    from drake_bpo.space import make_space
+    from drake_bpo.run.placements import alternatives, distinct_top, placement_of, placements_table, robustness
+    from drake_bpo.optimizers.space import make_space
 
     top = config.top
     rows = distinct_top(result.trace, config.space, top.k, top.distance_m, top.angle_deg)

@@ -1,5 +1,5 @@
-"""``drake-bpo view``: a task, a solution or a base in Meshcat or a static HTML page (``drake_bpo.viz``), or
-the report page of a ``solve`` folder (``drake_bpo.report_page``)."""
+"""``drake-bpo view``: a task, a solution or a base in Meshcat or a static HTML page (``drake_bpo.views.viz``), or
+the report page of a ``solve`` folder (``drake_bpo.views.report_page``)."""
 
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from drake_bpo.files import replace_problem
 
 def view_cli(args: Any) -> int:
     """``drake-bpo view``: see ``drake-bpo view --help``."""
-    from drake_bpo.solution import load_solution
-    from drake_bpo.task import load_task
-    from drake_bpo.viz import Viewer, as_pose, check_solution, new_meshcat, write_html
+    from drake_bpo.model.solution import load_solution
+    from drake_bpo.model.task import load_task
+    from drake_bpo.views.viz import Viewer, as_pose, check_solution, new_meshcat, write_html
 
     problem = (base_problem(args.base) if args.base is not None else "") or \
         (replace_problem(args.html, "--html", args.overwrite) if args.html is not None else "")
@@ -57,7 +57,7 @@ def view_cli(args: Any) -> int:
 def page_cli(args: Any) -> int:
     """``drake-bpo view FOLDER [--html PATH [--overwrite]]``: write the report page of a solve output folder
     (an existing PATH other than FOLDER/report.html only with --overwrite)."""
-    from drake_bpo.report_page import REPORT_FILE, write_report
+    from drake_bpo.views.report_page import REPORT_FILE, write_report
 
     extra = [name for name, given in (("SOLUTION", args.solution is not None), ("--base", args.base is not None))
              if given]

@@ -2,10 +2,10 @@
 
 Contract (documented once here; implementations document only what differs):
 
-- An optimizer is built with a :class:`~drake_bpo.space.Space`, a seed and its hyperparameters (checked
+- An optimizer is built with a :class:`~drake_bpo.optimizers.space.Space`, a seed and its hyperparameters (checked
   against the optimizer's :attr:`Optimizer.schema`, see ``drake_bpo.optimizers.schema``) and, for an
   optimizer that needs the robot's kinematics (``needs_kinematics``: SGD), a
-  :class:`~drake_bpo.kinematics.Kinematics`: the TCP pose and its Jacobian at a base pose and arm
+  :class:`~drake_bpo.pipeline.kinematics.Kinematics`: the TCP pose and its Jacobian at a base pose and arm
   configuration, the collision test and the reach test — never the task solver. All its randomness comes
   from ``numpy.random.default_rng(seed)``: given the seed, a rerun proposes the same candidates.
 - ``ask()`` returns the next parameter vector to score (inside the space's bounds).
@@ -45,11 +45,11 @@ from drake_bpo.errors import DrakeBpoError
 from drake_bpo.optimizers.schema import (Param, check_params, keyword_parameters, keywords_doc,
                                         signature_problem)
 from drake_bpo.optimizers.schema import defaults as schema_defaults
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 
 if TYPE_CHECKING:
-    from drake_bpo.kinematics import Kinematics
-    from drake_bpo.run_config import PolishSettings
+    from drake_bpo.pipeline.kinematics import Kinematics
+    from drake_bpo.run.run_config import PolishSettings
 
 # pandas is imported inside RunResult.trace_frame, the one method that needs it
 
@@ -74,7 +74,7 @@ def better(success: bool, cost: float, best_success: bool | None, best_cost: flo
 
 def objective_of(result) -> float:
     """What the optimizer is told for an evaluation's result [s]: ``Result.objective`` (the score of an
-    objective such as ``drake_bpo.placements.RobustObjective``, else the cost), or ``cost`` for a
+    objective such as ``drake_bpo.run.placements.RobustObjective``, else the cost), or ``cost`` for a
     stand-in result that has only ``cost``, ``success``, ``stage`` and ``reason``."""
     objective = getattr(result, "objective", None)
     return float(result.cost if objective is None else objective)
@@ -113,7 +113,7 @@ class Evaluation:
 
     Attributes:
         score: what the optimizer minimizes [s]: the cycle time, the failure cost on failure, or the
-            score of an objective such as ``drake_bpo.placements.RobustObjective``.
+            score of an objective such as ``drake_bpo.run.placements.RobustObjective``.
         success: the base pose passed every stage.
         cpu_s: CPU seconds [s] the evaluation took (BO's cost-aware ``EIps``/``PIps`` model it).
     """
@@ -129,7 +129,7 @@ class Optimizer:
     Args:
         space: the parameter space.
         seed: seeds all of the optimizer's randomness.
-        kinematics: the robot's kinematics at the task (:class:`~drake_bpo.kinematics.Kinematics`),
+        kinematics: the robot's kinematics at the task (:class:`~drake_bpo.pipeline.kinematics.Kinematics`),
             for optimizers with ``needs_kinematics``; ignored by the others.
         **params: hyperparameters, checked against :attr:`schema` (ValueError naming the field). A
             subclass's constructor names them, keyword-only, typed and with the schema's defaults
@@ -402,11 +402,11 @@ def run(optimizer: Optimizer, evaluator, budget: Budget, *, on_eval: Callable[[d
     """The loop that joins an optimizer to the evaluator: ask, evaluate, tell, record.
 
     ``evaluator`` is anything with the task solver's ``evaluate(X_WB, deadline=...)`` returning a
-    Result: the TaskSolver, or an objective that wraps it (``drake_bpo.placements.RobustObjective``);
+    Result: the TaskSolver, or an objective that wraps it (``drake_bpo.run.placements.RobustObjective``);
     the optimizer is told an :class:`Evaluation` of ``Result.objective``, the success and the CPU
     seconds of the ``evaluate`` call, and the best is the best by the objective.
 
-    ``polish``: a :class:`~drake_bpo.run_config.PolishSettings`; when it is due (its share of the
+    ``polish``: a :class:`~drake_bpo.run.run_config.PolishSettings`; when it is due (its share of the
     budget, or of ``max_evals``, left, and a success found) the candidates come from a
     :class:`~drake_bpo.optimizers.polish.Polisher` around the best so far instead of the optimizer.
     None or a share of 0: the optimizer alone.

@@ -23,10 +23,10 @@ from threadpoolctl import ThreadpoolController
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, free_coordinates, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 
 if TYPE_CHECKING:
-    from drake_bpo.kinematics import Kinematics
+    from drake_bpo.pipeline.kinematics import Kinematics
 
 ACQ_FUNCS = ("EI", "LCB", "PI", "gp_hedge", "EIps", "PIps")
 INITIAL_POINT_GENERATORS = ("random", "sobol", "halton", "hammersly", "lhs")

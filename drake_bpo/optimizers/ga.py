@@ -25,10 +25,10 @@ import pygad
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, check_told, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 
 if TYPE_CHECKING:
-    from drake_bpo.kinematics import Kinematics
+    from drake_bpo.pipeline.kinematics import Kinematics
 
 #: standard deviation of the Gaussian mutation noise (m for positions, rad for rotation elements)
 MUTATION_STD = 1.0

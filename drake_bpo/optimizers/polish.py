@@ -26,7 +26,7 @@ import numpy as np
 
 from drake_bpo.optimizers.cma_es import CMAES
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.run_config import SIGMA, SOLVE_SHARE, PolishSettings
+from drake_bpo.run.run_config import SIGMA, SOLVE_SHARE, PolishSettings
 
 __all__ = ["Polisher", "PolishSettings", "SCHEMA", "SIGMA", "SOLVE_SHARE"]
 

@@ -5,7 +5,7 @@ Each optimizer class declares ``schema``, a tuple of :class:`Param`. That one de
 
 - validation (:func:`check_params`, called by every optimizer's constructor): unknown names, wrong types
   and values out of range are refused with a ``ParamError`` naming the optimizer and the field;
-- ``--params FILE.yaml`` loading (``drake_bpo.config.load_params``), which checks a file's
+- ``--params FILE.yaml`` loading (``drake_bpo.run.config.load_params``), which checks a file's
   values here without building an optimizer;
 - the tuning search space (:func:`suggest`, define-by-run on an Optuna trial), from each parameter's
   :class:`Tune`: the range or choices, log scale, a bound taken from another parameter sampled before

@@ -14,14 +14,14 @@ its parameters are the candidate that ``ask`` returns and the task solver scores
 restarts from a new random base: by default the first uniform sample that passes the solver's cheap
 reach test (``start_tries``), so that descents start where the goals can be reached.
 
-Everything SGD knows of the robot and the task comes through :class:`drake_bpo.kinematics.Kinematics`
+Everything SGD knows of the robot and the task comes through :class:`drake_bpo.pipeline.kinematics.Kinematics`
 (TCP pose and DLS step with its Jacobian, the collision test, the reach test): it never sees the
 task solver.
 
 The descent's postures, and a few more DLS postures per goal (``extra_postures``), screen the candidate
 (``screen_collisions``): a descent with no collision-free posture for some goal is dropped and the next one
 started, since the solver's collision-free IK would most likely fail there. The solver scores a candidate
-as it scores any base pose: its cost does not depend on who proposed it (``drake_bpo.solver``).
+as it scores any base pose: its cost does not depend on who proposed it (``drake_bpo.pipeline.solver``).
 """
 
 from __future__ import annotations
@@ -33,15 +33,15 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RigidTransform, atan2, cos, sin, sqrt
 
-from drake_bpo.ik import IKOptions, angular_distance
+from drake_bpo.pipeline.ik import IKOptions, angular_distance
 from drake_bpo.optimizers.base import Optimizer, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.robot import sample_configuration
-from drake_bpo.space import Space
+from drake_bpo.model.robot import sample_configuration
+from drake_bpo.optimizers.space import Space
 
 if TYPE_CHECKING:
-    from drake_bpo.kinematics import Kinematics
-    from drake_bpo.scene import PlacedScene
+    from drake_bpo.pipeline.kinematics import Kinematics
+    from drake_bpo.geometry.scene import PlacedScene
 
 W_ROT = 0.5 / math.pi  # m per rad in δ
 DISTINCT = IKOptions.distinct  # screen postures are distinct as the solver's IK counts them [rad] modulo 2π
@@ -131,7 +131,7 @@ class AdamSGD(Optimizer):
                  beta1: float = 0.875, beta2: float = 0.974, local_ik_iter: int = 33, local_opt_steps: int = 44,
                  eps: float = 1e-8, damping: float = 0.05, max_ik_step: float = 0.6, start_tries: int = 200,
                  extra_postures: int = 4, screen_collisions: bool = True, descents_per_ask: int = 4, **unknown: Any):
-        """Adam over IK solutions; ``kinematics`` is required (:class:`~drake_bpo.kinematics.Kinematics`)."""
+        """Adam over IK solutions; ``kinematics`` is required (:class:`~drake_bpo.pipeline.kinematics.Kinematics`)."""
         super().__init__(space, seed, kinematics, lr=lr, beta1=beta1, beta2=beta2, local_ik_iter=local_ik_iter,
                          local_opt_steps=local_opt_steps, eps=eps, damping=damping, max_ik_step=max_ik_step,
                          start_tries=start_tries, extra_postures=extra_postures,

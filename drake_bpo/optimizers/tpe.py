@@ -25,10 +25,10 @@ from optuna.distributions import FloatDistribution
 
 from drake_bpo.optimizers.base import OneAtATime, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 
 if TYPE_CHECKING:
-    from drake_bpo.kinematics import Kinematics
+    from drake_bpo.pipeline.kinematics import Kinematics
 
 COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 

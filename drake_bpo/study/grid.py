@@ -30,7 +30,7 @@ from typing import Any, Iterable
 
 from drake_bpo.errors import InputError
 
-# drake_bpo.solver and drake_bpo.urdf_robot (Drake) are imported where used: importing this module stays light
+# drake_bpo.pipeline.solver and drake_bpo.model.urdf_robot (Drake) are imported where used: importing this module stays light
 
 
 #: environment variable: comma-separated modules every run imports first (optimizer plugins; deprecated:
@@ -89,11 +89,11 @@ class RunSpec:
         params: the optimizer's hyperparameters (default: its own defaults).
         goal_order: ``task`` (the solver chooses the order where the task leaves it free) or ``file``
             (always the task file's order, the study's protocol); see ``SolverOptions.goal_order``.
-        robot: a URDF robot, as the arguments of :func:`drake_bpo.urdf_robot.load_robot`
+        robot: a URDF robot, as the arguments of :func:`drake_bpo.model.urdf_robot.load_robot`
             (``{"path": FILE, "tcp": ..., "limits": ..., "package_paths": [...]}``); empty: the
             study's modular robot.
         solver: further ``SolverOptions`` (a params file's ``solver:`` mapping, checked by
-            ``drake_bpo.config.load_solver_settings``); empty: the defaults.
+            ``drake_bpo.run.config.load_solver_settings``); empty: the defaults.
     """
 
     task_file: Path
@@ -122,7 +122,7 @@ class RunSpec:
             raise ValueError(f"RunSpec: budget_s must be positive, but got {self.budget_s=}")
         if not self.failure_cost > 0:
             raise ValueError(f"RunSpec: failure_cost must be positive, but got {self.failure_cost=}")
-        from drake_bpo.solver import GOAL_ORDERS
+        from drake_bpo.pipeline.solver import GOAL_ORDERS
 
         if self.goal_order not in GOAL_ORDERS:
             raise ValueError(f"RunSpec: goal_order must be one of {GOAL_ORDERS}, but got {self.goal_order!r}")
@@ -140,14 +140,14 @@ class RunSpec:
         return json.dumps(self.robot, sort_keys=True, default=str)
 
     def load_robot(self):
-        """The run's robot: a :class:`drake_bpo.urdf_robot.UrdfRobot`, or None for the modular robot."""
+        """The run's robot: a :class:`drake_bpo.model.urdf_robot.UrdfRobot`, or None for the modular robot."""
         return self.config().load_robot()
 
     def config(self):
-        """The run's :class:`~drake_bpo.run_config.RunConfig`, what the run is made of and its record
+        """The run's :class:`~drake_bpo.run.run_config.RunConfig`, what the run is made of and its record
         carries (this spec is the grid's key of it: its id, its place in the results folder)."""
-        from drake_bpo.config import solver_options
-        from drake_bpo.run_config import PolishSettings, RobotConfig, RunConfig, file_sha256
+        from drake_bpo.run.config import solver_options
+        from drake_bpo.run.run_config import PolishSettings, RobotConfig, RunConfig, file_sha256
 
         robot = RobotConfig.of_urdf(self.robot.get("path"), self.robot.get("tcp"), self.robot.get("limits"),
                                     self.robot.get("package_paths") or ()) if self.robot else RobotConfig()
@@ -199,7 +199,7 @@ def _file_digest(path) -> str:
 
 
 def task_set(task: Any) -> str:
-    """The benchmark set of a task (a :class:`~drake_bpo.task.Task`, a task ID or a task file path):
+    """The benchmark set of a task (a :class:`~drake_bpo.model.task.Task`, a task ID or a task file path):
     ``simple`` (``.../variable_base.../3g_3o/...``), ``hard`` (``5g_5o``), ``real`` (``Liu2020``),
     ``edge_medium`` / ``edge_hard`` (``base_opt/edge_case/*_medium_*`` / ``*_hard_*``),
     ``generated_<kind>`` (``drake_bpo/generated/<kind>/...``), else ``other``."""

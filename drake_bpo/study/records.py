@@ -32,9 +32,9 @@ from typing import Any
 
 from drake_bpo.errors import DrakeBpoError
 from drake_bpo.files import write_atomic
-from drake_bpo.run_config import versions
+from drake_bpo.run.run_config import versions
 from drake_bpo.study.grid import RunSpec, load_plugins, task_set
-from drake_bpo.task_run import run_task
+from drake_bpo.run.task_run import run_task
 
 # pandas, the optimizers and the task loader (Drake, numpy) are imported inside the functions: the driver of a
 # benchmark imports this module and stays light, and each run process loads them once it runs
@@ -115,7 +115,7 @@ def run_one(spec: RunSpec, out_dir: str | Path) -> dict[str, Any]:
     """Perform one run in the CURRENT process and return its flat record (:data:`RUN_COLUMNS`), also
     written atomically to ``out_dir/runs/<run_id>/result.json``.
 
-    Loads the task and runs :func:`~drake_bpo.task_run.run_task` in ``runs/<run_id>/`` (the trace,
+    Loads the task and runs :func:`~drake_bpo.run.task_run.run_task` in ``runs/<run_id>/`` (the trace,
     and on success ``solution.json``, validated from scratch).
     ``cpu_s`` is the run's CPU time [s] (optimizer and solver, as the budget counts it); ``wall_s`` the
     wall-clock time [s] of the whole run including loading and validation. Any exception becomes
@@ -152,9 +152,9 @@ def _error_message(e: BaseException) -> str:
 
 
 def _perform(spec: RunSpec, folder: Path, rec: dict) -> None:
-    """The run itself (``drake_bpo.task_run.run_task``), its figures into ``rec``."""
+    """The run itself (``drake_bpo.run.task_run.run_task``), its figures into ``rec``."""
     from drake_bpo.optimizers.base import optimizer_class
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     load_plugins()
     # import every optimizer module now (skopt alone costs ~1 s CPU), before the budget starts counting
@@ -208,7 +208,7 @@ def failed_record(spec: RunSpec, out_dir: Path, status: str, error: str, *, exit
                 "finished": now_iso(), "wall_s": wall_s})
     if not local:
         rec["hostname"] = None  # the Ray node that ran it is not known here
-    from drake_bpo.task_run import read_trace
+    from drake_bpo.run.task_run import read_trace
 
     rows = read_trace(run_dir(out_dir, spec.run_id) / "trace.csv", strict=False)  # a killed run's, so far
     rec.update(_trace_summary(rows, spec.failure_cost))
@@ -298,12 +298,12 @@ def summary_table(runs):
 def write_views(out_dir: str | Path) -> list[Path]:
     """Hook of ``drake-bpo bench --html``: static HTML views of the runs' best solutions.
 
-    Calls ``drake_bpo.viz.write_bench_views(out_dir)`` and returns the pages it wrote; does nothing
-    (returns []) while drake_bpo.viz, or that function in it, does not exist."""
+    Calls ``drake_bpo.views.viz.write_bench_views(out_dir)`` and returns the pages it wrote; does nothing
+    (returns []) while drake_bpo.views.viz, or that function in it, does not exist."""
     try:
-        viz = importlib.import_module("drake_bpo.viz")
+        viz = importlib.import_module("drake_bpo.views.viz")
     except ModuleNotFoundError as e:
-        if e.name in ("drake_bpo.viz",):
+        if e.name in ("drake_bpo.views.viz",):
             return []
         raise
     fn = getattr(viz, "write_bench_views", None)

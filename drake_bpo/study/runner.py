@@ -9,7 +9,7 @@ resumable, on a local process pool or on an existing Ray cluster — the public 
   folder's layout, :func:`load_runs`, :func:`load_evaluations`, the summary table).
 
 One run is one :class:`RunSpec`; :func:`run_one` performs it in the current process (through
-``drake_bpo.task_run.run_task``, as ``solve`` does) and returns ONE FLAT RECORD (:data:`RUN_COLUMNS`),
+``drake_bpo.run.task_run.run_task``, as ``solve`` does) and returns ONE FLAT RECORD (:data:`RUN_COLUMNS`),
 whatever happens. Nothing heavy is imported at module import: numpy, pandas, Drake and Ray load on use.
 """
 

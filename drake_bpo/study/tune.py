@@ -13,7 +13,7 @@ machines sharing a PostgreSQL URL, adds trials to the same study. The study reco
 a different configuration under the same name.
 
 After every completed trial (and at the end) the best hyperparameters so far are written to
-``<out>/best_<optimizer>.yaml`` in the format :func:`drake_bpo.config.load_params` reads
+``<out>/best_<optimizer>.yaml`` in the format :func:`drake_bpo.run.config.load_params` reads
 (``optimizer``, ``params``, plus provenance keys), so a killed tuning keeps its best so far.
 
 Nothing heavy is imported at module import: Optuna, Drake and the optimizers load on first use.
@@ -37,7 +37,7 @@ import yaml
 
 from drake_bpo.errors import DrakeBpoError
 from drake_bpo.files import write_atomic
-from drake_bpo.task_run import solve_task
+from drake_bpo.run.task_run import solve_task
 
 #: the optimizers with tuned hyperparameters (their schemas' ``tune`` entries)
 TUNABLE = ("ga", "bo", "sgd", "tpe", "cmaes")
@@ -100,24 +100,24 @@ _SOLVERS: dict[tuple[str, str], tuple[Any, Any]] = {}
 
 
 def tuning_config(optimizer: str, space: str, budget_s: float, failure_cost: float, seed: int):
-    """The run configuration of a tuning's runs (``drake_bpo.run_config.RunConfig``, the one every
+    """The run configuration of a tuning's runs (``drake_bpo.run.run_config.RunConfig``, the one every
     command runs by): the trial's hyperparameters and the task go in per run."""
-    from drake_bpo.config import solver_options
-    from drake_bpo.run_config import RunConfig
+    from drake_bpo.run.config import solver_options
+    from drake_bpo.run.run_config import RunConfig
 
     return RunConfig(optimizer=optimizer, space=space, budget_s=float(budget_s), seed=int(seed),
                      solver=solver_options(failure_cost=float(failure_cost)))
 
 
 def task_solver(path: Path, config):
-    """The (Task, TaskSolver) of a task file for ``config`` (``drake_bpo.run_config.build_solver``),
+    """The (Task, TaskSolver) of a task file for ``config`` (``drake_bpo.run.run_config.build_solver``),
     built once per process and reused (scenes are costly)."""
     import json
 
     key = (str(Path(path).resolve()), json.dumps(config.to_json()["solver"], sort_keys=True))
     if key not in _SOLVERS:
-        from drake_bpo.run_config import build_solver
-        from drake_bpo.task import load_task
+        from drake_bpo.run.run_config import build_solver
+        from drake_bpo.model.task import load_task
 
         task = load_task(path)
         task.require_supported()
@@ -144,7 +144,7 @@ class SolveEvaluator:
     def __call__(self, path: Path, params: dict) -> TaskScore:
         from dataclasses import replace
 
-        from drake_bpo.run_config import PolishSettings
+        from drake_bpo.run.run_config import PolishSettings
 
         task, solver = task_solver(path, self.config)
         config = replace(self.config, task=str(Path(path).resolve()),
@@ -282,7 +282,7 @@ def export_best(study, optimizer: str, path: Path, provenance: dict[str, Any] | 
     header = (f"# drake_bpo tune: best {what} of study {study.study_name!r}\n"
               f"# objective: mean best cost [s] over {len(data.get('tasks', [])) or '?'} tasks "
               f"(cycle time, failure cost on failure); lower is better\n"
-              f"# read with drake_bpo.config.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
+              f"# read with drake_bpo.run.config.load_params(path, {optimizer!r}) or drake-bpo solve --params\n")
     return write_atomic(path, header + yaml.safe_dump(data, sort_keys=False, default_flow_style=False))
 
 
@@ -364,7 +364,7 @@ def tune(optimizer: str, tasks: list[Path], *, trials: int, budget_s: float, spa
     # constant liar: parallel workers see each other's running trials as bad and spread out
     study.sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
 
-    from drake_bpo.run_config import versions
+    from drake_bpo.run.run_config import versions
 
     provenance = {"tasks": [str(t) for t in tasks], "n_tasks": len(tasks), "tasks_digest": config["tasks_digest"],
                   "budget_s": float(budget_s), "space": space, "failure_cost": float(failure_cost),

@@ -12,7 +12,7 @@ import numpy as np
 
 from drake_bpo.optimizers.base import OneAtATime
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.space import Space
+from drake_bpo.optimizers.space import Space
 
 
 class LocalRandom(OneAtATime):

@@ -1,0 +1,1 @@
+"""What a person looks at: the meshcat views and the report page."""
