@@ -65,10 +65,12 @@ class _MovedLoader(importlib.abc.Loader):
     def create_module(self, spec):
         warnings.warn(f"{spec.name} moved to {self.new}; the old path goes in the next release",
                       DeprecationWarning, stacklevel=3)
-        return importlib.import_module(self.new)
+        module = importlib.import_module(self.new)
+        self._spec = module.__spec__
+        return module
 
     def exec_module(self, module) -> None:
-        pass
+        module.__spec__ = self._spec  # the import system set the old path's spec on it: give it back its own
 
 
 class _MovedFinder(importlib.abc.MetaPathFinder):
