@@ -26,6 +26,48 @@ def test_help_lists_the_commands():
         assert command in out.stdout
 
 
+def test_help_imports_no_solver_stack():
+    # drake-bpo --help builds every command's subparser: none of them may load the solver, the scene or
+    # the optimizers (Drake's multibody, Optuna, pandas), which take seconds to import
+    code = ("import sys\nfrom drake_bpo.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "heavy = ('drake_bpo.solver', 'drake_bpo.scene', 'drake_bpo.optimizers', 'pydrake.multibody', "
+            "'pydrake.geometry', 'pydrake.planning', 'optuna', 'pandas')\n"
+            "print(sorted(m for m in sys.modules if m.startswith(heavy)), file=sys.stderr)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and "usage: drake-bpo" in out.stdout, out.stderr
+    assert out.stderr.strip() == "[]"
+
+
+def test_each_command_is_one_module_that_owns_its_subparser():
+    import argparse
+
+    from drake_bpo.cli import COMMANDS, build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert list(sub.choices) == ["inspect", "prepare", "robot", "evaluate", "validate", "solve", "robustness",
+                                 "bench", "report", "tune", "view"]
+    for module, (name, parser) in zip(COMMANDS, sub.choices.items(), strict=True):
+        assert module.__name__.removeprefix("drake_bpo.cli.").rstrip("_") == name
+        assert parser.get_default("func") is module.run
+
+
+def test_solve_runs_a_run_config_without_a_command_line(tmp_path):
+    # the library call under `drake-bpo solve`: a RunConfig and where to write it, no argparse Namespace
+    from drake_bpo.cli.solve import SolveOutput, solve
+    from drake_bpo.placements import RobustnessSettings, TopSettings
+    from drake_bpo.run_config import RunConfig
+
+    config = RunConfig(optimizer="random", budget_s=600.0, max_evals=12, seed=2, top=TopSettings(k=2),
+                       robustness=RobustnessSettings(samples=2)).check()
+    status = solve(config, SolveOutput(folder=tmp_path / "run", progress=False))
+    record = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert status == (0 if record["valid"] else 1) and record["evaluations"] == 12
+    assert record["config"] == config.to_json()
+    assert record["top"]["k"] == 2 and 1 <= record["top"]["found"] <= 2
+    first = record["placements"][0]
+    assert first["solution"] == "solution.json" and first["robustness"]["samples"] == 2
+
+
 def test_inspect_prints_a_summary_and_fails_on_a_bad_file(tmp_path):
     good = cli("inspect", str(example_task_path()))
     assert good.returncode == 0 and "goals: 3" in good.stdout

@@ -2,16 +2,38 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
-from drake_bpo.cli.common import usage_error
+from drake_bpo.cli.common import usage_error, whole
 from drake_bpo.files import folder_problem
 
-# drake_bpo.study.report (numpy, pandas) is imported inside report_cli: importing the CLI stays light
+# drake_bpo.study.report (numpy, pandas) is imported inside run: importing the CLI stays light
+
+#: the most bootstrap resamples ``report --bootstrap`` takes (bounded work: 100000 take minutes on a large study)
+MAX_BOOTSTRAP = 100_000
 
 
-def report_cli(args) -> int:
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """``report RESULTS --out DIR [--paper DIR] [--bootstrap N] [--seed N] [--pair-by P] [--overwrite]``."""
+    s = subparsers.add_parser("report", help="Table 1, Figure 3 and Wilcoxon tests from a results folder")
+    s.add_argument("results", type=Path, help="a results folder written by drake-bpo bench")
+    s.add_argument("--out", type=Path, required=True, help="report folder (Markdown, CSV, PNG)")
+    s.add_argument("--paper", type=Path, default=None, help="the study's paper_results folder to compare with "
+                   "(default ../shared/bpo24/paper_results when present)")
+    s.add_argument("--bootstrap", type=whole(1, MAX_BOOTSTRAP), default=2000, metavar="N",
+                   help=f"bootstrap resamples (default 2000, at most {MAX_BOOTSTRAP})")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--pair-by", choices=["task", "task-seed"], default="task",
+                   help="Wilcoxon pairs: per task, the mean over seeds (default; the study's), or per task and seed")
+    s.add_argument("--overwrite", action="store_true",
+                   help="let --out replace files of the report's names that an earlier report did not write")
+    s.set_defaults(func=run)
+    return s
+
+
+def run(args) -> int:
     """``drake-bpo report RESULTS --out DIR [--paper DIR] [--bootstrap N] [--seed N] [--pair-by P] [--overwrite]``:
     write the report, print the paths written and Table 1, and on stderr the runs left out of the statistics.
     Errors (missing folder, no runs) raise InputError; an --out that is a file, or holds files of the report's
@@ -37,6 +59,10 @@ def report_cli(args) -> int:
     print(written["table1.md"].read_text())
     _say_left_out(prog, written["runs.csv"])
     return 0
+
+
+#: the old name of :func:`run`
+report_cli = run
 
 
 def _say_left_out(prog: str, runs_csv: Path, shown: int = 10) -> None:

@@ -1,99 +1,162 @@
 """``drake-bpo solve``: one optimizer on one task (``drake_bpo.task_run``), then the placements an
-integrator acts on (``drake_bpo.placements``), printed and written to the output folder."""
+integrator acts on (``drake_bpo.placements``), printed and written to the output folder
+(``drake_bpo.cli.solve_folder``).
+
+The command line becomes a :class:`~drake_bpo.run_config.RunConfig` (what the run's result depends on:
+:func:`solve_config`) and a :class:`SolveOutput` (where it is written and what is printed beside it);
+:func:`solve` runs the one with the other."""
 
 from __future__ import annotations
 
-import itertools
+import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from drake_bpo.cli.common import say, usage_error, usage_problem
-from drake_bpo.errors import DrakeBpoError
-from drake_bpo.files import FolderLock, folder_problem, signals_deferred
+from drake_bpo.cli.common import (at_least_zero, distance, goal_order_option, mounting_error_options, polish_options,
+                                  robot_options, say, usage_error, usage_problem, whole)
+from drake_bpo.cli.solve_folder import (SOLVE_FILES, clear_earlier_run, default_solve_folder, earlier_files,
+                                        output_folder, record_interrupted, write_run_json)
 from drake_bpo.task_run import SOLUTION_FILE, TRACE_FILE, run_task
 
-# the modules that load Drake or numpy are imported inside the functions: the CLI imports light
+if TYPE_CHECKING:  # imported where used (numpy, Drake): importing the CLI stays light
+    from drake_bpo.run_config import RunConfig
+    from drake_bpo.task_run import TaskRun
 
-#: the files ``solve`` writes into its output folder (and solution_2.json … for the alternatives)
-SOLVE_FILES = ("solution.json", "trace.csv", "run.json")
+__all__ = ["SOLVE_FILES", "SolveOutput", "add_parser", "clear_earlier_run", "default_solve_folder", "earlier_files",
+           "output_folder", "record_interrupted", "run", "solve", "solve_config", "solve_placements",
+           "write_run_json"]
 
-
-def default_solve_folder(task: Path, optimizer: str, space: str, seed: int) -> Path:
-    """``out/solve/<task file stem>-<optimizer>-<space>-s<seed>``: one folder per task and run setting."""
-    return Path("out") / "solve" / f"{Path(task).stem}-{optimizer}-{space}-s{seed}"
-
-
-def output_folder(given: Path | None, default: Path, *, overwrite: bool = False) -> tuple[Path, FolderLock] | str:
-    """The folder ``solve`` writes into, created and locked (:class:`~drake_bpo.files.FolderLock`: one
-    solve at a time); or the reason it cannot be used (a str).
-
-    An explicit folder (``given``) that holds the results of an earlier run is refused unless
-    ``overwrite``, and one that another solve holds raises DrakeBpoError naming its pid; the default
-    folder gets a free ``-2``, ``-3``, … suffix instead, so no run destroys the results of another. The
-    earlier run is looked for once the lock is held (a folder in use is refused as such; an earlier run
-    may have finished meanwhile)."""
-    def taken(p: Path) -> bool:
-        return bool(earlier_files(p))
-
-    def refusal(p: Path) -> str:
-        return (f"--out {p}: holds the results of an earlier run ({', '.join(earlier_files(p))}); choose another "
-                f"folder or add --overwrite")
-
-    candidates = [Path(given)] if given is not None else \
-        (default.with_name(f"{default.name}-{k}") if k > 1 else default for k in itertools.count(1))
-    for out in candidates:
-        problem = folder_problem(out)
-        if problem and given is not None:
-            return problem
-        if problem or (given is None and taken(out) and not overwrite):  # the default moves on untouched
-            continue
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            return f"--out {out}: cannot create the folder: {e.strerror or e}"
-        lock = FolderLock(out, "output folder", "wait for that solve to end (or stop it), or choose another --out")
-        try:
-            lock.__enter__()
-        except DrakeBpoError:
-            if given is not None:
-                raise
-            continue
-        if taken(out) and not overwrite:  # an earlier run finished between the look and the lock
-            lock.__exit__()
-            if given is not None:
-                return refusal(out)
-            continue
-        return out, lock
-    raise AssertionError("unreachable: the default candidates never end")
+PROG = "drake-bpo solve"
 
 
-def earlier_files(out: Path) -> list[str]:
-    """The names of the files in ``out`` that a ``solve`` writes (and so would replace): run.json,
-    trace.csv, solution.json, the alternatives solution_2.json …, report.html."""
-    from drake_bpo.report_page import REPORT_FILE
+# ---- the command line ----------------------------------------------------------------------------------
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """``solve [TASK] [--optimizer NAME] [--space S] [--budget S] [--seed N] [--config RUN.json] ...``."""
+    from drake_bpo.run_config import SOLVE_SHARE
 
-    if not out.is_dir():
-        return []
-    alternatives = sorted((p.name for p in out.glob("solution_*.json") if p.stem.removeprefix("solution_").isdigit()),
-                          key=lambda n: int(Path(n).stem.removeprefix("solution_")))
-    return [n for n in (*SOLVE_FILES, REPORT_FILE) if (out / n).is_file()] + alternatives
+    s = subparsers.add_parser("solve", help="optimize the base pose of a task (default: the bundled example)")
+    s.add_argument("task", type=Path, nargs="?", default=None, help="CoBRA task JSON (default: bundled example)")
+    s.add_argument("--optimizer", default="random",
+                   help="dummy, random, ga, bo, sgd, tpe or cmaes (default random)")
+    s.add_argument("--space", default="xyz", choices=["xyz", "xyz_rotvec"], help="parameter space (default xyz)")
+    s.add_argument("--budget", type=float, default=30.0, help="CPU-time budget [s] (default 30)")
+    s.add_argument("--seed", type=int, default=1, help="seed (default 1)")
+    s.add_argument("--failure-cost", type=float, default=20.0, help="cost of a failed pose [s] (default 20)")
+    s.add_argument("--params", type=Path, default=None, help="YAML file of optimizer hyperparameters")
+    s.add_argument("--config", type=Path, default=None, metavar="RUN.json",
+                   help="rerun the run whose configuration this file holds (a run.json, a solution, a benchmark "
+                        "record): its task, robot, optimizer, seed, settings; only --max-evals and --budget may "
+                        "change beside it")
+    s.add_argument("--max-evals", type=whole(1), default=None, metavar="N",
+                   help="stop after N evaluations (with a budget large enough, the same seed gives the same "
+                        "trace, row for row)")
+    s.add_argument("--out", type=Path, default=None,
+                   help="output folder (default out/solve/<task>-<optimizer>-<space>-s<seed>, with a -2, -3, ... "
+                        "suffix when that holds an earlier run); a folder with an earlier run's results is refused")
+    s.add_argument("--overwrite", action="store_true", help="let --out replace the results of an earlier run (all "
+                   "its files are removed first: solution_2.json ..., report.html too)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--no-precheck", action="store_true",
+                   help="search even when the reachability precheck finds a goal that no base can reach (see "
+                        "drake-bpo inspect --reach)")
+    s.add_argument("--report", action="store_true", help="also write the report page DIR/report.html (as drake-bpo "
+                   "view DIR does)")
+    goal_order_option(s)
+    polish_options(s, SOLVE_SHARE, f"default {SOLVE_SHARE:g}, tuned on the BPO24 tuning tasks")
+    s.add_argument("--best-known", type=Path, default=None, metavar="FILE.csv",
+                   help="a best-known table (studies/best_known.py): print the best base's gap to the best cycle "
+                        "time known for the task in this space")
+    placement_options(s)
+    robot_options(s)
+    s.set_defaults(func=run)
+    return s
 
 
-def clear_earlier_run(out: Path) -> list[str]:
-    """Remove what an earlier ``solve`` wrote into ``out`` (:func:`earlier_files`; ``--overwrite``), so
-    that the folder never mixes two runs. Returns the names removed."""
-    removed = earlier_files(out)
-    for name in removed:
-        (out / name).unlink()
-    return removed
+def placement_options(s: argparse.ArgumentParser) -> None:
+    """--top, --robust-*, --objective: the run's ``TopSettings``, ``RobustnessSettings`` and robust
+    objective (drake_bpo.placements)."""
+    from drake_bpo import placements as pl
+
+    s.add_argument("--top", type=whole(1, pl.MAX_TOP), default=pl.TOP_K, metavar="K",
+                   help=f"report the K best pairwise distinct bases of the run, solution_2.json ... for the "
+                        f"alternatives (default {pl.TOP_K}; 1: the best only; at most {pl.MAX_TOP})")
+    s.add_argument("--top-distance", type=distance, default=pl.TOP_DISTANCE_M, metavar="M",
+                   help=f"distinct: positions at least M m apart (default {pl.TOP_DISTANCE_M:g}) ...")
+    s.add_argument("--top-angle", type=at_least_zero("deg"), default=pl.TOP_ANGLE_DEG, metavar="DEG",
+                   help=f"... or, in space xyz_rotvec, rotations at least DEG deg apart (default {pl.TOP_ANGLE_DEG:g})")
+    s.add_argument("--robust-samples", type=whole(0, pl.MAX_ROBUST_SAMPLES), default=pl.ROBUST_SAMPLES, metavar="N",
+                   help=f"mounting errors to check each reported base at, after the budget (default "
+                        f"{pl.ROBUST_SAMPLES}; 0: no robustness check; at most {pl.MAX_ROBUST_SAMPLES})")
+    mounting_error_options(s)
+    s.add_argument("--robust-seed", type=whole(0), default=pl.ROBUST_SEED, metavar="S",
+                   help=f"seed of the mounting errors and of the robust objective's probes (default {pl.ROBUST_SEED})")
+    s.add_argument("--unchanged-margin", type=distance, default=0.0, metavar="M",
+                   help="clearance [m] the unchanged trajectory must keep at a mounting error (default 0: contact)")
+    s.add_argument("--objective", choices=["plain", "robust"], default="plain",
+                   help="plain: the cycle time (default); robust: the cycle time plus --robust-penalty times "
+                        "the share of --robust-probes mounting errors at which the solver fails")
+    s.add_argument("--robust-probes", type=whole(1, pl.MAX_ROBUST_PROBES), default=pl.ROBUST_PROBES, metavar="M",
+                   help=f"robust objective: mounting errors per successful candidate, counted in the budget "
+                        f"(default {pl.ROBUST_PROBES}; at most {pl.MAX_ROBUST_PROBES})")
+    s.add_argument("--robust-penalty", type=at_least_zero("s"), default=pl.ROBUST_PENALTY_S, metavar="S",
+                   help=f"robust objective: seconds added when every probe fails (default {pl.ROBUST_PENALTY_S:g})")
+
+
+@dataclass(frozen=True)
+class SolveOutput:
+    """What ``solve`` does with a run beside its configuration: nothing here changes the run's result.
+
+    Attributes:
+        folder: ``--out``; None: :func:`~drake_bpo.cli.solve_folder.default_solve_folder`, suffixed
+            ``-2``, ``-3``, … past earlier runs.
+        overwrite: replace (remove first) an earlier run's files in ``folder``.
+        progress: show the progress bar (on a terminal) and the optimizer's own output.
+        report_page: also write the folder's report page (``--report``).
+        best_known: a best-known table (CSV) to print the best base's gap to.
+        config_file: the file the configuration was read from (``--config``), named in messages.
+    """
+
+    folder: Path | None = None
+    overwrite: bool = False
+    progress: bool = True
+    report_page: bool = False
+    best_known: Path | None = None
+    config_file: Path | None = None
+
+    @classmethod
+    def of_args(cls, args: argparse.Namespace) -> "SolveOutput":
+        return cls(args.out, args.overwrite, not args.no_progress, args.report, getattr(args, "best_known", None),
+                   args.config)
 
 
 #: solve's settings that ``--config`` may replace (the budget: a rerun on another machine may want its own)
 CONFIG_OVERRIDES = {"max_evals": "max_evals", "budget": "budget_s"}
 
 
-def solve_config(args, prog: str):
+def run(args: argparse.Namespace) -> int:
+    """``drake-bpo solve``: see ``drake-bpo solve --help``. Exit status 0 when the best base is valid, 1
+    when none was found or it is invalid, 2 for a bad argument."""
+    from drake_bpo.optimizers.base import optimizer_names
+
+    names = optimizer_names()
+    if args.optimizer not in names:
+        return usage_error(PROG, f"unknown optimizer {args.optimizer!r}; choose one of {names}")
+    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
+    if problem:
+        return usage_error(PROG, problem)
+    config = solve_config(args)
+    if isinstance(config, str):
+        return usage_error(PROG, config)
+    return solve(config, SolveOutput.of_args(args))
+
+
+#: the old name of :func:`run`
+solve_cli = run
+
+
+def solve_config(args: argparse.Namespace, prog: str = PROG) -> "RunConfig | str":
     """The run configuration of ``solve``'s arguments (``drake_bpo.run_config.from_args``), or of
     ``--config FILE`` with ``--max-evals`` and ``--budget`` given beside it; a str saying what is wrong
     with the command line (another setting given beside ``--config``)."""
@@ -117,122 +180,137 @@ def solve_config(args, prog: str):
     return replace(config, **changes).check(args.config)
 
 
-def solve_cli(args) -> int:
-    """``drake-bpo solve``: see ``drake-bpo solve --help``."""
-    from drake_bpo.optimizers.base import optimizer_names
-
-    prog = "drake-bpo solve"
-    names = optimizer_names()
-    if args.optimizer not in names:
-        return usage_error(prog, f"unknown optimizer {args.optimizer!r}; choose one of {names}")
-    problem = usage_problem(budget=args.budget, failure_cost=args.failure_cost, seed=args.seed)
-    if problem:
-        return usage_error(prog, problem)
-    config = solve_config(args, prog)
-    if isinstance(config, str):
-        return usage_error(prog, config)
-    if args.config is not None:
-        print(f"the run configuration of {args.config}", file=sys.stderr)
-    task = config.load_task(None, args.config)
+# ---- the run -------------------------------------------------------------------------------------------
+def solve(config: "RunConfig", output: SolveOutput) -> int:
+    """Run ``config`` into its output folder (claimed and locked meanwhile), then its placements; the
+    command's exit status (2: the folder cannot be used)."""
+    if output.config_file is not None:
+        print(f"the run configuration of {output.config_file}", file=sys.stderr)
+    task = config.load_task(None, output.config_file)
     task_file = config.task or str(task_path_of(config))
     task.require_supported()
-    if getattr(args, "best_known", None) is not None:  # a bad table fails now, not after the budget
+    table = None
+    if output.best_known is not None:  # a bad table fails now, not after the budget
         from drake_bpo.best_known import read_table
 
-        args.best_known_table = read_table(args.best_known)
-    claimed = output_folder(args.out, default_solve_folder(Path(task_file), config.optimizer, config.space,
-                                                           config.seed), overwrite=args.overwrite)
+        table = read_table(output.best_known)
+    claimed = output_folder(output.folder, default_solve_folder(Path(task_file), config.optimizer, config.space,
+                                                                config.seed), overwrite=output.overwrite)
     if isinstance(claimed, str):
-        return usage_error(prog, claimed)
+        return usage_error(PROG, claimed)
     out, lock = claimed  # held from here on
     try:
-        if args.overwrite:
+        if output.overwrite:
             clear_earlier_run(out)
-        return _solve_locked(args, config, task, task_file, out, prog)
+        return _solve_locked(config, output, task, task_file, out, table)
     finally:
         lock.__exit__()
 
 
-def _solve_locked(args, config, task, task_file: str, out: Path, prog: str) -> int:
+def _solve_locked(config: "RunConfig", output: SolveOutput, task, task_file: str, out: Path, table) -> int:
     """``solve`` of ``config`` into its claimed folder ``out``. A signal (Ctrl-C, SIGTERM) at any stage
     leaves run.json: in the search, the run keeps its best so far; before or after it (the setup, the
     validation, the alternatives and their robustness, the report page), run.json records what was done
     and ``interrupted`` names the stage cut short (:func:`record_interrupted`)."""
-    from drake_bpo.run_config import versions
-
-    progress = (not args.no_progress) and sys.stderr.isatty()
-    print(f"task {task.id} ({task_file}); optimizer {config.optimizer}, space {config.space}, "
-          f"budget {config.budget_s:g} s CPU" + ("" if config.max_evals is None else f", at most {config.max_evals} evaluations")
-          + f", seed {config.seed}, objective {config.objective}"
-          + (f", the last {config.polish.share:.0%} polished" if config.polish.enabled else ""))
-    # task_file absolute: view DIR and the report page find the task from any working folder
-    summary: dict[str, Any] = {"task": task.id, "task_file": str(Path(task_file).resolve()),
-                               "optimizer": config.optimizer, "goal_order": config.solver.goal_order,
-                               "space": config.space, "seed": config.seed, "budget_s": config.budget_s,
-                               "params": config.params, "objective": config.objective,
-                               "robust_objective": config.robust_objective.to_json() if config.robust_objective else None,
-                               **({"robot": config.robot.load_arguments()} if config.robot.urdf else {}),
-                               "config": config.to_json(), "versions": versions()}
+    print(_run_line(config, task, task_file))
+    summary = _run_summary(config, task, task_file)
     stage = "search"
     try:
-        robot = config.load_robot(args.config)
+        robot = config.load_robot(output.config_file)
         for line in getattr(robot, "assumptions", ()):
             say(line)
-        run = run_task(task, out, config, progress=progress, quiet=args.no_progress, robot=robot)
+        run = run_task(task, out, config, progress=output.progress and sys.stderr.isatty(),
+                       quiet=not output.progress, robot=robot)
         stage = "placements"
-        return _solve_report(args, config, task, task_file, run, summary, out, prog)
+        return _solve_report(config, output, task, task_file, run, summary, out, table)
     except KeyboardInterrupt:
         record_interrupted(out, summary, stage)
-        print(f"{prog}: interrupted during the {stage}: what was done is recorded in {out / 'run.json'}",
+        print(f"{PROG}: interrupted during the {stage}: what was done is recorded in {out / 'run.json'}",
               file=sys.stderr)
         raise
 
 
-def record_interrupted(out: Path, summary: dict[str, Any], stage: str) -> None:
-    """run.json of a solve that a signal cut short in ``stage`` ("search": before the search returned, its
-    setup or the validation of its best; "placements": the alternatives, their robustness or the report
-    page): ``summary`` with ``interrupted`` the stage; where the search had not returned, ``stopped``
-    "interrupted" and the evaluations and success that trace.csv holds."""
-    from drake_bpo.task_run import read_trace
-
-    summary = {**summary, "interrupted": stage}
-    if "evaluations" not in summary:
-        rows = read_trace(out / TRACE_FILE, strict=False)
-        summary.update({"evaluations": len(rows), "stopped": "interrupted", "success": False,
-                        "successes_in_trace": sum(r["success"] for r in rows)})
-    write_run_json(out, summary)
+def _run_line(config: "RunConfig", task, task_file: str) -> str:
+    """The line ``solve`` starts with: the task, the optimizer and the run's settings."""
+    evals = "" if config.max_evals is None else f", at most {config.max_evals} evaluations"
+    polish = f", the last {config.polish.share:.0%} polished" if config.polish.enabled else ""
+    return (f"task {task.id} ({task_file}); optimizer {config.optimizer}, space {config.space}, "
+            f"budget {config.budget_s:g} s CPU{evals}, seed {config.seed}, objective {config.objective}{polish}")
 
 
-def _solve_report(args, config, task, task_file: str, run, summary: dict[str, Any], out: Path, prog: str) -> int:
+def _run_summary(config: "RunConfig", task, task_file: str) -> dict[str, Any]:
+    """run.json's settings, before the search: the task, the configuration whole and the versions."""
+    from drake_bpo.run_config import versions
+
+    # task_file absolute: view DIR and the report page find the task from any working folder
+    return {"task": task.id, "task_file": str(Path(task_file).resolve()),
+            "optimizer": config.optimizer, "goal_order": config.solver.goal_order,
+            "space": config.space, "seed": config.seed, "budget_s": config.budget_s,
+            "params": config.params, "objective": config.objective,
+            "robust_objective": config.robust_objective.to_json() if config.robust_objective else None,
+            **({"robot": config.robot.load_arguments()} if config.robot.urdf else {}),
+            "config": config.to_json(), "versions": versions()}
+
+
+def _solve_report(config: "RunConfig", output: SolveOutput, task, task_file: str, run: "TaskRun",
+                  summary: dict[str, Any], out: Path, table) -> int:
     """After the search: run.json, the placements (alternatives, robustness), the report page; printed."""
-    result, solver = run.result, run.solver
+    result = run.result
     summary.update({"evaluations": len(result.trace), "stopped": result.stopped, "cpu_s": result.cpu_time,
                     "success": result.success})
     if result.stopped == "interrupted":
         print("interrupted: keeping the best so far", file=sys.stderr)
-    no_page = f"{prog}: no report page: the run found no feasible base pose to show" if args.report else ""
+    if result.stopped == "unreachable" or not result.success:
+        return _nothing_found(output, task_file, run, summary, out)
+    figures = run.summary(config.failure_cost)
+    summary.update(_best_record(figures, run.report))
+    _say_best(config, task, run, figures, table)
+    write_run_json(out, summary)  # the record of the search, before the placements stage
+    placements = solve_placements(config, task, run, out)
+    summary.update(placements)
+    write_run_json(out, summary)
+    extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
+    print(f"wrote {out / SOLUTION_FILE}{extra}, {out / TRACE_FILE}, {out / 'run.json'}")
+    if output.report_page:  # solve --report: the report page, from the files just written
+        from drake_bpo.report_page import write_report
+
+        print(f"wrote {write_report(out, task=task)}")
+    return 0 if run.report.valid else 1
+
+
+def _nothing_found(output: SolveOutput, task_file: str, run: "TaskRun", summary: dict[str, Any], out: Path) -> int:
+    """A search that found no feasible base (or had none to search: the precheck found an unreachable
+    goal): run.json, and why on stderr; exit status 1."""
+    result = run.result
     if result.stopped == "unreachable":
         summary["unreachable"] = run.unreachable
         write_run_json(out, summary)
         for line in run.unreachable:
-            print(f"{prog}: {task_file}: {line}", file=sys.stderr)
-        print(f"{prog}: nothing to search: no base pose can reach every goal (the reachability precheck, "
-              f"{solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
-        if no_page:
-            print(no_page, file=sys.stderr)
-        return 1
-    if not result.success:
+            print(f"{PROG}: {task_file}: {line}", file=sys.stderr)
+        print(f"{PROG}: nothing to search: no base pose can reach every goal (the reachability precheck, "
+              f"{run.solver.precheck.cpu_time:.2f} s CPU; --no-precheck searches anyway)", file=sys.stderr)
+    else:
         write_run_json(out, summary)
         print(f"no feasible base pose found in {len(result.trace)} evaluations ({result.cpu_time:.1f} s CPU); "
               f"trace in {out / TRACE_FILE}", file=sys.stderr)
-        if no_page:
-            print(no_page, file=sys.stderr)
-        return 1
-    best, report, figures = result.best, run.report, run.summary(config.failure_cost)
-    summary.update({"best_cost_s": figures["best_cost"], "best_score_s": figures["best_score"],
-                    "best_eval": figures["best_eval"], "best_cpu_s": figures["best_cpu_s"],
-                    "first_success_cpu_s": figures["first_success_cpu_s"], "base_params": figures["best_params"],
-                    "valid": report.valid, "invalid_reasons": report.reasons})
+    if output.report_page:
+        print(f"{PROG}: no report page: the run found no feasible base pose to show", file=sys.stderr)
+    return 1
+
+
+def _best_record(figures: dict[str, Any], report) -> dict[str, Any]:
+    """run.json's figures of a successful run's best base (``TaskRun.summary``'s) and its validation."""
+    return {"best_cost_s": figures["best_cost"], "best_score_s": figures["best_score"],
+            "best_eval": figures["best_eval"], "best_cpu_s": figures["best_cpu_s"],
+            "first_success_cpu_s": figures["first_success_cpu_s"], "base_params": figures["best_params"],
+            "valid": report.valid, "invalid_reasons": report.reasons}
+
+
+def _say_best(config: "RunConfig", task, run: "TaskRun", figures: dict[str, Any], table) -> None:
+    """Print the best base of a successful run: its cycle time [s], where (base origin in world W [m]) and
+    when it was found, the validator's verdict, and the gap to ``table``'s best known."""
+    result = run.result
+    best = result.best
     xyz = ", ".join(f"{v:.4f}" for v in best.X_WB.translation())
     score = f" (score {best.objective:.3f} s)" if config.objective != "plain" else ""
     polished = result.trace[figures["best_eval"]].get("phase") == "polish"
@@ -240,47 +318,31 @@ def _solve_report(args, config, task, task_file: str, run, summary: dict[str, An
           f"{len(result.trace)}{' (in the polish)' if polished else ''} after {figures['best_cpu_s']:.1f} s CPU; "
           f"base at ({xyz}) m")
     print(f"first success after {figures['first_success_cpu_s']:.2f} s CPU; "
-          f"validator: {'valid' if report.valid else 'INVALID'}")
-    if getattr(args, "best_known_table", None) is not None:
+          f"validator: {'valid' if run.report.valid else 'INVALID'}")
+    if table is not None:
         from drake_bpo.best_known import gap_line
 
-        print(gap_line(args.best_known_table, task.id, config, float(best.cost)))
-    write_run_json(out, summary)  # the record of the search, before the placements stage
-    placements = solve_placements(config, task, solver, result, best, run.solution, report, out)
-    summary.update(placements)
-    write_run_json(out, summary)
-    extra = "".join(f", {out / p['solution']}" for p in placements["placements"][1:] if p["solution"])
-    print(f"wrote {out / SOLUTION_FILE}{extra}, {out / TRACE_FILE}, {out / 'run.json'}")
-    if args.report:  # solve --report: the report page, from the files just written
-        from drake_bpo.report_page import write_report
-
-        print(f"wrote {write_report(out, task=task)}")
-    return 0 if report.valid else 1
+        print(gap_line(table, task.id, config, float(best.cost)))
 
 
-def write_run_json(out: Path, summary: dict[str, Any]) -> None:
-    """``run.json``: the run's settings and figures (atomically: a killed solve never leaves half a file;
-    with SIGINT and SIGTERM held back meanwhile: a second Ctrl-C cannot cut the record short)."""
-    from drake_bpo.jsonio import write_json_atomic
-
-    with signals_deferred():
-        write_json_atomic(out / "run.json", summary)
-
-
-def task_path_of(config) -> Path:
+def task_path_of(config: "RunConfig") -> Path:
     """The task file of a configuration (None: the bundled example)."""
     from drake_bpo.generate import example_task_path
 
     return Path(config.task) if config.task else example_task_path()
 
 
-def solve_placements(config, task, solver, result, best, solution, report, out: Path) -> dict[str, Any]:
-    """``solve``'s placements (after the budget): the ``--top`` distinct best bases of the trace, the
-    alternatives' solutions written and validated, the robustness of each; printed as a table, returned
-    as run.json's ``placements`` and ``top`` keys."""
+# ---- the placements ------------------------------------------------------------------------------------
+def solve_placements(config: "RunConfig", task, run: "TaskRun", out: Path) -> dict[str, Any]:
+    """``solve``'s placements (after the budget) of a successful ``run`` of ``config`` (its ``top`` and
+    ``robustness`` sections): the ``top.k`` distinct best bases of the trace, the alternatives' solutions
+    written into ``out`` and validated, the robustness of each; printed as a table, returned as
+    run.json's ``placements`` and ``top`` keys."""
     from drake_bpo.placements import alternatives, distinct_top, placement_of, placements_table, robustness
     from drake_bpo.space import make_space
 
+    result, solver, solution, report = run.result, run.solver, run.solution, run.report
+    best = result.best
     top = config.top
     rows = distinct_top(result.trace, config.space, top.k, top.distance_m, top.angle_deg)
     first = placement_of(1, rows[0], best.X_WB, best.cost, best.cost)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -10,10 +11,32 @@ from drake_bpo.files import folder_problem
 from drake_bpo.study.grid import expand_tasks
 from drake_bpo.study.tune import best_params, tune
 
-# Optuna is imported inside tune_cli: importing the CLI stays light
+# Optuna is imported inside run: importing the CLI stays light
 
 
-def tune_cli(args) -> int:
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """``tune --optimizer NAME --tasks PATH_OR_GLOB... [--polish] [--trials N] [--budget S] ...``."""
+    s = subparsers.add_parser("tune", help="tune an optimizer's hyperparameters with Optuna (TPE, median pruner)")
+    s.add_argument("--optimizer", required=True, metavar="NAME",
+                   help="ga, bo, sgd, tpe or cmaes; with --polish any optimizer (random, ...)")
+    s.add_argument("--polish", action="store_true",
+                   help="tune the polish stage the optimizer ends with (its share of the budget and its step; "
+                        "the optimizer's hyperparameters at their defaults) instead of its hyperparameters; "
+                        "writes OUT/best_polish_NAME.yaml")
+    s.add_argument("--tasks", nargs="+", required=True, metavar="PATH_OR_GLOB")
+    s.add_argument("--trials", type=int, default=20)
+    s.add_argument("--budget", type=float, default=60.0, help="CPU-time budget per task and trial [s]")
+    s.add_argument("--space", default="xyz", choices=["xyz", "xyz_rotvec"])
+    s.add_argument("--failure-cost", type=float, default=20.0)
+    s.add_argument("--storage", default=None, help="Optuna storage URL (default sqlite:///OUT/optuna.db)")
+    s.add_argument("--study-name", default=None)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--out", type=Path, default=Path("out/tune"), help="folder for the study and the best YAML")
+    s.set_defaults(func=run)
+    return s
+
+
+def run(args) -> int:
     """``drake-bpo tune``: see ``drake-bpo tune --help``."""
     import optuna
 
@@ -49,3 +72,7 @@ def tune_cli(args) -> int:
         print(f"  {k}: {v}")
     print(f"wrote {Path(args.out) / f'best_{'polish_' if polish else ''}{args.optimizer}.yaml'}")
     return 0
+
+
+#: the old name of :func:`run`
+tune_cli = run

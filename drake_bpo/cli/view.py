@@ -3,15 +3,43 @@ the report page of a ``solve`` folder (``drake_bpo.report_page``)."""
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 from typing import Any
 
-from drake_bpo.cli.common import base_problem, robot_of, usage_error
+from drake_bpo.cli.common import base_problem, robot_of, robot_options, usage_error
 from drake_bpo.files import replace_problem
 
 # the viewer and the task and solution modules (Drake, numpy) are imported inside the functions: importing
 # the CLI stays light
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """``view TASK_OR_FOLDER [SOLUTION] [--base V...] [--html FILE [--overwrite]] [--port P] [--no-wait]``."""
+    s = subparsers.add_parser("view", help="show a task (and a solution) in Meshcat, or write a static HTML page; "
+                                           "given a solve output folder, write its report page")
+    s.add_argument("task", type=Path, metavar="TASK_OR_FOLDER",
+                   help="a CoBRA task file, or the output folder of drake-bpo solve: then write its report page "
+                        "(scene, placements, convergence, robustness) to --html (default FOLDER/report.html)")
+    s.add_argument("solution", type=Path, nargs="?", default=None)
+    s.add_argument("--base", nargs="+", type=float, default=None, metavar="V",
+                   help="show the robot at this base pose (x y z [rx ry rz]) instead of a solution's")
+    s.add_argument("--html", type=Path, default=None, help="write one self-contained HTML page and exit (an "
+                   "existing file only with --overwrite)")
+    s.add_argument("--overwrite", action="store_true", help="let --html replace an existing file")
+    s.add_argument("--port", type=int, default=None, help="Meshcat port (default: Drake's choice)")
+    s.add_argument("--no-wait", action="store_true", help="do not keep serving after showing")
+    robot_options(s)
+    s.set_defaults(func=run)
+    return s
+
+
+def run(args: Any) -> int:
+    """A solve output folder: its report page (:func:`page_cli`); else the task (:func:`view_cli`)."""
+    if args.task.is_dir():
+        return page_cli(args)
+    return view_cli(args)
 
 
 def view_cli(args: Any) -> int:
