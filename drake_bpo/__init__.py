@@ -2,10 +2,11 @@
 
 The package is laid out by layer, in the order data flows:
 
-- ``drake_bpo.model``: the task and robot model (CoBRA tasks and solutions, the robot assembly, generated tasks)
+- ``drake_bpo.model``: the task and robot model (CoBRA tasks and solutions, the base parameter spaces, the robot
+  assembly, generated tasks)
 - ``drake_bpo.geometry``: the scene and its geometry (the placed scene, meshes, exact distances)
 - ``drake_bpo.pipeline``: the solver's stages (reach, IK, motion, timing) and the solver that chains them
-- ``drake_bpo.optimizers``: the base-pose optimizers behind one ask/tell interface, and the parameter space
+- ``drake_bpo.optimizers``: the base-pose optimizers behind one ask/tell interface
 - ``drake_bpo.run``: one run (its configuration, the run path of solve, bench and tune, alternatives and robustness)
 - ``drake_bpo.study``: studies (grids of runs, executors, records, statistics, tuning, the best-known table)
 - ``drake_bpo.views``, ``drake_bpo.cli``: the faces (meshcat views, the report page, the command line)
@@ -47,7 +48,7 @@ MOVED: dict[str, str] = {
     "scene": "geometry.scene",
     "solution": "model.solution",
     "solver": "pipeline.solver",
-    "space": "optimizers.space",
+    "space": "model.space",
     "task": "model.task",
     "task_run": "run.task_run",
     "timing": "pipeline.timing",

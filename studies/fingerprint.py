@@ -42,7 +42,7 @@ def task_files() -> list[Path]:
 
 def evaluation_rows(files: list[Path]) -> list[dict]:
     from drake_bpo.pipeline.solver import TaskSolver
-    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.space import make_space
     from drake_bpo.model.task import load_task
 
     rows = []
@@ -71,7 +71,7 @@ def candidate_rows() -> list[dict]:
     from drake_bpo.optimizers import make_optimizer, optimizer_names
     from drake_bpo.optimizers.base import Evaluation
     from drake_bpo.pipeline.solver import TaskSolver
-    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.space import make_space
     from drake_bpo.model.task import load_task
 
     task = load_task(DATA / "hard_0.json")

@@ -38,7 +38,7 @@ def profile_one(task_path: str, optimizer: str, space_name: str, seed: int, limi
 
     from drake_bpo.optimizers.base import Budget, Evaluation, make_optimizer, optimizer_names
     from drake_bpo.pipeline.solver import SolverOptions, TaskSolver
-    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.space import make_space
     from drake_bpo.study.runner import default_failure_cost, task_set_of_file
     from drake_bpo.model.task import load_task
 

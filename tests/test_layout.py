@@ -48,5 +48,29 @@ def test_no_code_of_the_project_uses_an_old_path():
     old = re.compile(rf"(?<![\w/])drake_bpo[./]({'|'.join(drake_bpo.MOVED)})\b(?!\.md)")
     here = {"drake_bpo/__init__.py", "tests/test_layout.py"}
     hits = [f"{f}:{n}" for f in files if f not in here and (ROOT / f).exists()
-            for n, line in enumerate((ROOT / f).read_text().splitlines(), 1) if old.search(line)]
+            for n, line in enumerate((ROOT / f).read_text().splitlines(), 1)
+            if old.search(line) and "old flat paths" not in line]  # the docs name one, on purpose
     assert not hits, f"old module paths in use: {hits[:10]}"
+
+
+#: the layers, lowest first: a module imports (at module level) only from its own layer or lower ones
+ORDER = ["model", "geometry", "pipeline", "optimizers", "run", "study", "views", "cli"]
+
+
+def _layer(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[0] == "drake_bpo" and parts[1] in ORDER else None
+
+
+def test_data_flows_one_way_between_the_layers():
+    import ast
+
+    upward = []
+    for f in sorted((ROOT / "drake_bpo").rglob("*.py")):
+        me = _layer(".".join(f.relative_to(ROOT).with_suffix("").parts))
+        for node in ast.parse(f.read_text()).body if me else ():
+            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
+                     [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            upward += [f"{f.relative_to(ROOT)} imports {m}" for m in names
+                       if _layer(m) and ORDER.index(_layer(m)) > ORDER.index(me)]
+    assert not upward, upward

@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform
 
 from drake_bpo.optimizers.base import (TRACE_COLUMNS, Budget, Evaluation, make_optimizer, optimizer_class,
                                       optimizer_names, run)
-from drake_bpo.optimizers.space import Space, make_space
+from drake_bpo.model.space import Space, make_space
 from drake_bpo.model.generate import example_task_path
 from drake_bpo.pipeline.kinematics import Kinematics
 

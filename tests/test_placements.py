@@ -20,7 +20,7 @@ from drake_bpo.run.placements import (MountingError, RobustObjective, RobustSett
                                   row_params)
 from drake_bpo.model.solution import load_solution
 from drake_bpo.pipeline.solver import TaskSolver
-from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.space import make_space
 from drake_bpo.model.task import load_task
 from drake_bpo.run.task_run import read_trace
 from drake_bpo.pipeline.validate import validate

@@ -16,7 +16,7 @@ from drake_bpo.optimizers.base import Budget, make_optimizer, run
 from drake_bpo.optimizers.polish import Polisher
 from drake_bpo.run.run_config import PolishSettings, RunConfig, run_config_from_json
 from drake_bpo.pipeline.solver import TaskSolver
-from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.space import make_space
 from drake_bpo.model.task import load_task
 
 #: the columns of a trace row that do not depend on the machine's speed

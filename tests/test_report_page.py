@@ -77,7 +77,7 @@ def _robustness(solver, result, seed: int) -> dict:
 
 
 def _entry(rank, result, evaluation, best_cost, solution, report, robustness) -> dict:
-    from drake_bpo.optimizers.space import rotation_to_rotvec
+    from drake_bpo.model.space import rotation_to_rotvec
 
     return {"rank": rank, "cost_s": result.cost, "score_s": result.cost, "eval": evaluation,
             "base_params": result.X_WB.translation().tolist(),
@@ -329,7 +329,7 @@ def _transforms(messages: list[bytes]) -> dict[str, np.ndarray]:
 
 
 def test_ghost_bases_of_the_alternatives_are_in_the_scene(page, placed):
-    from drake_bpo.optimizers.space import pose_from_xyz_rotvec
+    from drake_bpo.model.space import pose_from_xyz_rotvec
 
     run = json.loads((placed / "run.json").read_text())
     scene = _srcdoc(_parse(page.read_text(encoding="utf-8")))

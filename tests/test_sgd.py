@@ -10,7 +10,7 @@ from drake_bpo.model.generate import example_task_path
 from drake_bpo.optimizers import Budget, make_optimizer, run
 from drake_bpo.optimizers.sgd import delta_and_gradient, pose_distance
 from drake_bpo.pipeline.solver import TaskSolver
-from drake_bpo.optimizers.space import make_space
+from drake_bpo.model.space import make_space
 from drake_bpo.model.task import load_task
 from tests.conftest import first_pose, ik_feasible
 

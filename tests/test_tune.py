@@ -111,7 +111,7 @@ def test_unknown_optimizer_has_no_space():
 
 @pytest.fixture(scope="module")
 def space_and_solver():
-    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.space import make_space
 
     task, solver = task_solver(TASKS[0], tuning_config("random", "xyz", 0.3, 20.0, 1))
     return make_space("xyz", task), solver

@@ -50,12 +50,12 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, RevoluteJoint
 
 from drake_bpo import cache
+from drake_bpo.console import quiet_drake
 from drake_bpo.errors import RobotError, UnsupportedError
 from drake_bpo.files import write_atomic
 from drake_bpo.model.robot import DRAKE_BPO_NS, LIMITS_UNITS, RobotInPlant, read_limits
 # Drake's parser warns about every ROS/Gazebo element it ignores (transmission interfaces, plugins):
 # those stay off stderr while parsing; parse errors still raise.
-from drake_bpo.pipeline.timing import _quiet_drake
 
 # trimesh is imported inside the mesh conversion, which runs only for a mesh format Drake cannot read
 
@@ -135,7 +135,7 @@ class UrdfRobot:
         welded to ``parent_frame`` (default the world) at ``X_PB``, and apply the limits."""
         parser = Parser(plant)
         parser.SetAutoRenaming(True)
-        with _quiet_drake():
+        with quiet_drake():
             (inst,) = parser.AddModelsFromString(self.text, "urdf")
         plant.RenameModelInstance(inst, f"{prefix}_urdf")
         root = plant.GetBodyByName(self.root, inst)
@@ -231,7 +231,7 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
     plant.RegisterAsSourceForSceneGraph(scene_graph)  # so that geometry errors surface here too
     parser = Parser(plant)
     try:
-        with _quiet_drake():
+        with quiet_drake():
             (inst,) = parser.AddModelsFromString(text, "urdf")
     except RuntimeError as e:
         raise RobotError(path, "", f"Drake cannot load it: {str(e).strip().splitlines()[0]}") from None
@@ -254,8 +254,8 @@ def load_robot(path: str | Path, tcp: str | None = None, limits: str | Path | No
         others = [j.name() for j in actuated if j not in revolute]
         raise UnsupportedError(f"{path}: a 7-axis arm (joints {', '.join(j.name() for j in revolute)}"
                                + (f"; and {', '.join(others)}" if others else "") + "): redundant, with infinitely "
-                               f"many IK solutions per goal; drake_bpo's IK handles {AXES}-axis arms only (see README, "
-                               "'Your own arm')")
+                               f"many IK solutions per goal; drake_bpo's IK handles {AXES}-axis arms only (see "
+                               "docs/own_arm.md)")
     for j in actuated:
         if not isinstance(j, RevoluteJoint):
             raise RobotError(path, f"joint[{j.name()}]", f"a {j.type_name()} joint; drake_bpo handles revolute arms only")

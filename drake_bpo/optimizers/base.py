@@ -2,7 +2,7 @@
 
 Contract (documented once here; implementations document only what differs):
 
-- An optimizer is built with a :class:`~drake_bpo.optimizers.space.Space`, a seed and its hyperparameters (checked
+- An optimizer is built with a :class:`~drake_bpo.model.space.Space`, a seed and its hyperparameters (checked
   against the optimizer's :attr:`Optimizer.schema`, see ``drake_bpo.optimizers.schema``) and, for an
   optimizer that needs the robot's kinematics (``needs_kinematics``: SGD), a
   :class:`~drake_bpo.pipeline.kinematics.Kinematics`: the TCP pose and its Jacobian at a base pose and arm
@@ -45,11 +45,11 @@ from drake_bpo.errors import DrakeBpoError
 from drake_bpo.optimizers.schema import (Param, check_params, keyword_parameters, keywords_doc,
                                         signature_problem)
 from drake_bpo.optimizers.schema import defaults as schema_defaults
-from drake_bpo.optimizers.space import Space
+from drake_bpo.model.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.pipeline.kinematics import Kinematics
-    from drake_bpo.run.run_config import PolishSettings
+    from drake_bpo.optimizers.polish_settings import PolishSettings
 
 # pandas is imported inside RunResult.trace_frame, the one method that needs it
 

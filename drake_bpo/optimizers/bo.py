@@ -23,7 +23,7 @@ from threadpoolctl import ThreadpoolController
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, free_coordinates, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.optimizers.space import Space
+from drake_bpo.model.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.pipeline.kinematics import Kinematics

@@ -31,7 +31,7 @@ from cmaes import CMA
 
 from drake_bpo.optimizers.base import OneAtATime, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.optimizers.space import Space
+from drake_bpo.model.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.pipeline.kinematics import Kinematics

@@ -25,7 +25,7 @@ import pygad
 
 from drake_bpo.optimizers.base import Evaluation, Optimizer, check_told, register
 from drake_bpo.optimizers.schema import Param, Tune
-from drake_bpo.optimizers.space import Space
+from drake_bpo.model.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.pipeline.kinematics import Kinematics

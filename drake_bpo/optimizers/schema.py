@@ -11,7 +11,7 @@ Each optimizer class declares ``schema``, a tuple of :class:`Param`. That one de
   :class:`Tune`: the range or choices, log scale, a bound taken from another parameter sampled before
   it, a condition on those (BO's ``kappa`` only for LCB), an Optuna name and its map when the sampled
   quantity is not the parameter itself (Adam's β = 1 − ``one_minus_beta1``);
-- the README's hyperparameter table (:func:`markdown_table`; a test keeps the two equal);
+- the hyperparameter table of docs/how_it_works.md (:func:`markdown_table`; a test keeps the two equal);
 - the constructor's documentation (:func:`keywords_doc`): each optimizer's constructor names its
   hyperparameters as keyword-only parameters, typed and with the schema's defaults, which
   :func:`signature_problem` checks when the class is registered (and a test for every bundled one).
@@ -279,7 +279,7 @@ def _default_text(p: Param) -> str:
 
 def markdown_table(classes: Iterable[type]) -> str:
     """The hyperparameter table of the given optimizer classes (their ``name`` and ``schema``), as the
-    README holds it."""
+    docs (docs/how_it_works.md) hold it."""
     lines = ["| optimizer | parameter | type | default | allowed | tuned over | meaning |",
              "|---|---|---|---|---|---|---|"]
     for cls in classes:

@@ -37,7 +37,7 @@ from drake_bpo.pipeline.ik import IKOptions, angular_distance
 from drake_bpo.optimizers.base import Optimizer, register
 from drake_bpo.optimizers.schema import Param, Tune
 from drake_bpo.model.robot import sample_configuration
-from drake_bpo.optimizers.space import Space
+from drake_bpo.model.space import Space
 
 if TYPE_CHECKING:
     from drake_bpo.pipeline.kinematics import Kinematics

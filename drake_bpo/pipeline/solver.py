@@ -48,7 +48,7 @@ from drake_bpo.pipeline.reachability import Precheck, precheck
 from drake_bpo.model.robot import Reach, Robot, RobotDescription, robot_spec
 from drake_bpo.geometry.scene import DEFAULT_MARGIN, PlacedScene, Scene, SceneOptions
 from drake_bpo.model.solution import Solution
-from drake_bpo.optimizers.space import rotation_to_rotvec
+from drake_bpo.model.space import rotation_to_rotvec
 from drake_bpo.model.task import Task
 from drake_bpo.pipeline.timing import Cycle, time_plan
 

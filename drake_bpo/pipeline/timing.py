@@ -42,11 +42,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from drake_bpo.console import quiet_drake
 
 if TYPE_CHECKING:  # pragma: no cover
     from pydrake.trajectories import Trajectory
@@ -330,18 +331,6 @@ class ToppraSegment(TimedSegment):
 
 # ==== Toppra ===========================================================================================
 
-@contextmanager
-def _quiet_drake() -> Iterator[None]:
-    """Silence Drake's error log (Toppra logs its failures; we report them as None)."""
-    logger = logging.getLogger("drake")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
-
-
 def arm_path(waypoints: np.ndarray) -> Trajectory:
     """The path used for joint-space waypoints (k, n) [rad]: parameterized by cumulative chord length s
     [rad] (Euclidean joint-space distance between consecutive waypoints); a straight line (first-order
@@ -478,7 +467,7 @@ def time_path(placed: PlacedScene, path: Trajectory | np.ndarray, *, torque: boo
     from pydrake.multibody.optimization import Toppra
 
     try:
-        with _quiet_drake():
+        with quiet_drake():
             toppra = Toppra(full, scene.plant, grid)
             v = bounds(limits.v_max, BASE_KINEMATIC_BOUND)
             a = bounds(limits.a_max, BASE_KINEMATIC_BOUND)

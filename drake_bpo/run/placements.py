@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_bpo.model.solution import write_solution
-from drake_bpo.optimizers.space import rotation_to_rotvec, rotvec_to_rotation
+from drake_bpo.model.space import rotation_to_rotvec, rotvec_to_rotation
 
 #: defaults of ``solve --top``, ``--top-distance`` [m], ``--top-angle`` [deg]
 TOP_K, TOP_DISTANCE_M, TOP_ANGLE_DEG = 3, 0.10, 15.0

@@ -34,7 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from drake_bpo.run.config import FLAG_FIELDS, SOLVER_KEY, _mapping, load_dataclass, load_params, load_solver_settings
-from drake_bpo.errors import InputError, check_ranges
+from drake_bpo.errors import InputError
+from drake_bpo.optimizers.polish_settings import SIGMA, SOLVE_SHARE, PolishSettings  # noqa: F401  (re-exported)
 
 if typing.TYPE_CHECKING:  # imported where used (numpy, Drake): importing this module stays light
     from drake_bpo.run.placements import RobustnessSettings, RobustSettings, TopSettings
@@ -154,49 +155,6 @@ class RobotConfig:
         return "the study's modular robot" if self.urdf is None else f"{Path(self.urdf).name} (TCP {self.tcp or 'default'})"
 
 
-#: the share of the budget ``solve`` polishes with, and the polish's initial step (a fraction of each
-#: coordinate's width): tuned with ``drake-bpo tune --polish --optimizer random`` on BPO24 hard 0, 4, 7, 9
-#: (60 s CPU, ``xyz_rotvec``, 10 trials; the best, 0.112 and 0.0098, rounded; README, "The polish stage")
-SOLVE_SHARE = 0.1
-SIGMA = 0.01
-
-
-@dataclass(frozen=True)
-class PolishSettings:
-    """The polish stage of a run (``drake_bpo.optimizers.polish``).
-
-    Attributes:
-        share: the share of the CPU budget (of ``max_evals`` when the run has one) spent polishing, in
-            [0, 1]; 0 (the default of a configuration): no polish, the optimizer as the study ran it.
-            ``solve`` polishes with :data:`SOLVE_SHARE` unless ``--polish`` says otherwise.
-        sigma: the initial step, a fraction of each coordinate's width, in (0, 1].
-    """
-
-    share: float = 0.0
-    sigma: float = SIGMA
-
-    def __post_init__(self) -> None:
-        check_ranges(self, positive=("sigma",), fractions=("share", "sigma"))
-
-    @property
-    def enabled(self) -> bool:
-        return self.share > 0
-
-    def starts(self, used_s: float, budget_s: float, evals: int, max_evals: int | None) -> bool:
-        """Whether the stage is due after ``evals`` evaluations and ``used_s`` [s] of a ``budget_s`` [s]
-        CPU budget (by the evaluations alone when the run has ``max_evals``)."""
-        if not self.enabled:
-            return False
-        if max_evals is not None:
-            return evals >= self.search_evals(max_evals)
-        return used_s >= (1.0 - self.share) * budget_s
-
-    def search_evals(self, max_evals: int) -> int:
-        """The evaluations of a run with ``max_evals`` before its polish: ⌈(1 − share)·max_evals⌉ (the
-        product rounded at 1e-9 first, so that 0.9 × 20 is 18, not 19)."""
-        return math.ceil(round((1.0 - self.share) * max_evals, 9))
-
-
 def _type_names() -> dict[str, Any]:
     """The classes :class:`RunConfig`'s type hints name that this module imports only when needed."""
     from drake_bpo.run.placements import RobustnessSettings, RobustSettings, TopSettings
@@ -220,7 +178,7 @@ class RunConfig:
         task_sha256: the task file's content hash when the run was made.
         optimizer: a registered optimizer's name (``random``, ``ga``, ``bo``, ...).
         params: the optimizer's hyperparameters (checked against its schema); {}: its defaults.
-        space: ``xyz`` or ``xyz_rotvec`` (``drake_bpo.optimizers.space``).
+        space: ``xyz`` or ``xyz_rotvec`` (``drake_bpo.model.space``).
         budget_s: the CPU-time budget [s] of the search (``time.process_time``).
         max_evals: stop after this many evaluations (None: the budget alone); with a budget large
             enough, the same seed gives the same trace, row for row, on any machine as fast.

@@ -123,7 +123,7 @@ def solve_task(task, config: RunConfig, *, trace_path: Path | None = None, progr
     When the reachability precheck (``SolverOptions.precheck``) finds a goal no base can reach, returns
     at once, with no evaluation and ``stopped == "unreachable"`` (``solver.precheck`` says why)."""
     from drake_bpo.optimizers.base import Budget, RunResult, make_optimizer, optimizer_names, run
-    from drake_bpo.optimizers.space import make_space
+    from drake_bpo.model.space import make_space
 
     optimizer, space_name, seed = config.optimizer, config.space, config.seed
     optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts

@@ -57,7 +57,7 @@ def search_space(optimizer: str, trial) -> dict[str, Any]:
     """Sample one hyperparameter set of ``optimizer`` from its search space (define-by-run).
 
     The space is the optimizer's schema (``drake_bpo.optimizers.schema``: each parameter's ``Tune``;
-    the README's hyperparameter table lists them): the study's spaces for GA, BO and SGD, ours for TPE
+    the hyperparameter table of docs/how_it_works.md lists them): the study's spaces for GA, BO and SGD, ours for TPE
     and CMA-ES. ``trial`` is an Optuna trial (``optuna.Trial`` or ``optuna.trial.FixedTrial``).
     Returns the optimizer's own hyperparameter names and values (what ``make_optimizer`` takes); the
     Optuna parameter names are the same except where the schema maps them (Adam's

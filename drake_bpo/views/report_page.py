@@ -44,7 +44,7 @@ from drake_bpo.model.jsonio import (Source, expect_dict, expect_list, expect_num
                               expect_vector, get, join, read_json_file)
 from drake_bpo.run.placements import Placement
 from drake_bpo.model.solution import Solution, load_solution
-from drake_bpo.optimizers.space import pose_from_xyz_rotvec, rotation_to_rotvec
+from drake_bpo.model.space import pose_from_xyz_rotvec, rotation_to_rotvec
 from drake_bpo.model.task import Task, load_task
 from drake_bpo.run.task_run import read_trace
 from drake_bpo.model.urdf_robot import load_robot

@@ -128,7 +128,7 @@ def as_pose(X_WB: Any) -> RigidTransform:
     if a.shape == (4, 4):
         return RigidTransform(a)
     if a.ndim == 1 and a.size in (3, 6) and np.isfinite(a).all():
-        from drake_bpo.optimizers.space import pose_from_xyz_rotvec
+        from drake_bpo.model.space import pose_from_xyz_rotvec
 
         return pose_from_xyz_rotvec(a)
     raise InputError("--base", "", "a base pose is 3 numbers (x y z in m) or 6 (x y z rx ry rz, axis-angle in "
