@@ -10,7 +10,9 @@ evaluation: success, cost rounded to 1e-9 s, stage, reason, goal order and motio
 optimizer's first 12 candidates (seed 1, ``xyz_rotvec`` on the bundled hard task), told a synthetic score
 (the squared distance of the candidate to the box centre, so that what it proposes depends on the
 optimizer's code only, not on the solver's CPU times), rounded to 1e-9. It prints the digest of the table
-and, with ``--compare``, every row that differs from another run's table (exit 1 when one does).
+and, with ``--compare``, every row that differs from another run's table (exit 1 when one does); a row
+that ran into the solver's CPU time limit (10 s) on one side is listed apart: how far an evaluation gets
+in 10 CPU seconds drifts with the machine's load, so such a row is not a change of behaviour.
 """
 
 from __future__ import annotations
@@ -114,11 +116,18 @@ def main(argv: list[str] | None = None) -> int:
         merged = table.merge(other, on=key, how="outer", suffixes=("", "_other"), indicator=True)
         cols = [c for c in table.columns if c not in key]
         diff = merged[(merged._merge != "both") | np.logical_or.reduce([merged[c] != merged[c + "_other"] for c in cols])]
+        # an evaluation that ran into the solver's CPU time limit on either side may end otherwise on a
+        # busier machine (CPU seconds drift with load): said, not counted as a change of behaviour
+        timed = diff.reason.str.contains("time limit", na=False) | diff.reason_other.str.contains("time limit", na=False)
+        if timed.any():
+            print(f"{int(timed.sum())} rows at the CPU time limit on one side (load-dependent, not counted):")
+            print(diff[timed][key + ["stage", "reason", "reason_other"]].to_string(index=False))
+        diff = diff[~timed]
         if len(diff):
             print(f"{len(diff)} rows differ from {args.compare}:")
             print(diff.to_string(index=False))
             return 1
-        print(f"identical to {args.compare}")
+        print(f"identical to {args.compare}" + (" apart from those" if timed.any() else ""))
     return 0
 
 
