@@ -429,6 +429,16 @@ class _Parser:
             h.strings(key, optional=True)
         return version, task_id, time_step, gravity
 
+    @staticmethod
+    def unique_id(fields: Fields, kind: str, seen: dict[str, int], i: int) -> str:
+        """The ``ID`` of the ``i``-th goal or obstacle (``kind``), refused when an earlier one has it
+        (``seen``: ID -> index, updated)."""
+        item_id = fields.string("ID", nonempty=True)
+        if item_id in seen:
+            fields.fail("ID", f"{kind} ID {item_id!r} is used twice (also {kind}s[{seen[item_id]}])")
+        seen[item_id] = i
+        return item_id
+
     # -- goals
 
     def goals(self, items: list) -> tuple[Goal, ...]:
@@ -438,10 +448,7 @@ class _Parser:
         seen: dict[str, int] = {}
         for i, item in enumerate(items):
             g = Fields.of(item, join("goals", i), self.src)
-            gid = g.string("ID", nonempty=True)
-            if gid in seen:
-                g.fail("ID", f"goal ID {gid!r} is used twice (also goals[{seen[gid]}])")
-            seen[gid] = i
+            gid = self.unique_id(g, "goal", seen, i)
             goal_type = read_goal_type(g)
             X, tol, duration = goal_type.parse(g)
             g.string("returnToGoal", optional=True)
@@ -463,10 +470,7 @@ class _Parser:
         seen: dict[str, int] = {}
         for i, item in enumerate(items):
             o = Fields.of(item, join("obstacles", i), self.src)
-            oid = o.string("ID", nonempty=True)
-            if oid in seen:
-                o.fail("ID", f"obstacle ID {oid!r} is used twice (also obstacles[{seen[oid]}])")
-            seen[oid] = i
+            oid = self.unique_id(o, "obstacle", seen, i)
             name = o.string("name", optional=True)
             o.array("visual", optional=True)
             collision = o.array("collision", min_length=1)
