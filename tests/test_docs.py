@@ -24,12 +24,14 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     print(f"docs built in {time.monotonic() - start:.0f} s")
     for page in ("index", "robot", "own_arm", "placements", "report_page", "studies", "how_it_works", "commands",
-                 "results", "measured", "python", "api/core", "api/optimizers", "api/study", "api/cli"):
+                 "results", "measured", "python", "api/model", "api/geometry", "api/pipeline", "api/optimizers", "api/run",
+                 "api/study", "api/views", "api/cli", "api/core"):
         assert (out / f"{page}.html").is_file(), page
     # the API pages hold the docstrings (autodoc imported the modules), napoleon turned Args: into fields
-    core = (out / "api" / "core.html").read_text()
-    assert 'id="drake_bpo.pipeline.solver.TaskSolver"' in core and 'id="drake_bpo.run.placements.robustness"' in core
-    assert "Parameters" in core
+    pipeline = (out / "api" / "pipeline.html").read_text()
+    assert 'id="drake_bpo.pipeline.solver.TaskSolver"' in pipeline and "Parameters" in pipeline
+    assert 'id="drake_bpo.pipeline.motion.strategies.STRATEGIES"' in pipeline  # a subpackage's module (recursive)
+    assert 'id="drake_bpo.run.placements.robustness"' in (out / "api" / "run.html").read_text()
     assert 'id="drake_bpo.optimizers.polish.Polisher"' in (out / "api" / "optimizers.html").read_text()
     assert (out / "_images" / "polish_gaps.png").is_file()
 
