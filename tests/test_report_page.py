@@ -344,7 +344,7 @@ def test_ghost_bases_of_the_alternatives_are_in_the_scene(page, placed):
         assert poses[f"{path}/module/105_body"] == pytest.approx(X_WB, abs=1e-9)
     assert not any(b"/drake_bpo/ghost_bases/rank_1" in m for m in messages)  # the robot stands at rank 1
     (animation,) = [m for m in messages if b"set_animation" in m]
-    assert b"/drake_bpo/model/robot/" in animation and b"ghost_bases" not in animation
+    assert b"/drake_bpo/robot/" in animation and b"ghost_bases" not in animation
 
 
 def test_ghost_base_stands_at_its_pose():

@@ -99,7 +99,7 @@ def test_static_html_is_self_contained_and_animated(page, solved):
     messages = _messages(html)
     assert any(b"/drake_bpo/obstacles/" in m and b"set_object" in m for m in messages)
     (animation,) = [m for m in messages if b"set_animation" in m]
-    bodies = set(re.findall(rb"/drake_bpo/model/robot/[\w.-]+/[\w.-]+", animation))
+    bodies = set(re.findall(rb"/drake_bpo/robot/[\w.-]+/[\w.-]+", animation))
     assert len(bodies) >= 5, bodies  # every module's bodies move
     frames = animation.count(b"\xa4time")  # msgpack key "time": one per keyframe and track
     assert frames >= solution.duration * 30 * len(bodies), (frames, solution.duration)

@@ -41,7 +41,7 @@ from drake_bpo.cache import cache_root
 from drake_bpo.errors import InputError
 
 #: Part of every cache key; bump it when the decomposition or the files it writes change.
-FORMAT_VERSION = "drake_bpo.geometry.meshes/1"
+FORMAT_VERSION = "drake_bpo.meshes/1"  # the cache entries' format (a name, not the module path: it moved, the format did not)
 
 #: CoACD concavity threshold (CoACD's own default). CoACD normalises the mesh to a unit box first, so
 #: it is relative to the mesh's size. On the CoBRA machines 0.05 keeps every goal in the opening 0.17 m
