@@ -45,7 +45,7 @@ def test_a_submodule_of_a_moved_package_resolves_too():
 def test_no_code_of_the_project_uses_an_old_path():
     files = subprocess.run(["git", "ls-files", "*.py", "*.md", "*.ipynb", "*.rst"], cwd=ROOT, capture_output=True,
                            text=True, check=True).stdout.split()
-    old = re.compile(rf"(?<![\w/])drake_bpo[./]({'|'.join(drake_bpo.MOVED)})\b(?!\.md)")
+    old = re.compile(rf"(?<![\w/])drake_bpo[./]({'|'.join(drake_bpo.MOVED)})\b(?!\.md|/\d)")  # not a format name (drake_bpo.meshes/1)
     here = {"drake_bpo/__init__.py", "tests/test_layout.py"}
     hits = [f"{f}:{n}" for f in files if f not in here and (ROOT / f).exists()
             for n, line in enumerate((ROOT / f).read_text().splitlines(), 1)
