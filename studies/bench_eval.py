@@ -48,7 +48,7 @@ STAGES = ("ik", "collision_free_ik", "motion", "timing")
 
 def task_files(out: Path) -> dict[str, list[Path]]:
     """The task files per set: the tuning sets and the generated ones (written to ``out/tasks``)."""
-    from drake_bpo.generate import generate_task
+    from drake_bpo.model.generate import generate_task
 
     files = dict(SETS)
     folder = out / "tasks"
@@ -68,8 +68,8 @@ def reachable_bases(path: Path, count: int, seed: int) -> list[list[float]]:
     stage (the reach test is the same in the old and the new code)."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     task = load_task(path)
     solver = TaskSolver(task)
@@ -91,8 +91,8 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
     JSON row per evaluation to ``rows_file``."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     jobs = json.loads(jobs_file.read_text())
     with rows_file.open("w") as f:
@@ -114,7 +114,7 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
 def _screen_disagreements(solver, result) -> int:
     """How many of the cycle's straight segments the torque screen kept that the full check (every
     torque sample) rejects."""
-    import drake_bpo.timing as tm
+    import drake_bpo.pipeline.timing as tm
 
     if not solver.torque:
         return 0
@@ -162,10 +162,10 @@ def part_postures(args) -> list[dict]:
 
     from pydrake.math import RigidTransform
 
-    from drake_bpo.ik import GoalIK, IKOptions, angular_distance
-    from drake_bpo.robot import one_turn
-    from drake_bpo.solver import TaskSolver
-    from drake_bpo.task import load_task
+    from drake_bpo.pipeline.ik import GoalIK, IKOptions, angular_distance
+    from drake_bpo.model.robot import one_turn
+    from drake_bpo.pipeline.solver import TaskSolver
+    from drake_bpo.model.task import load_task
 
     rows = []
     for set_name, paths in SETS.items():
@@ -176,19 +176,19 @@ def part_postures(args) -> list[dict]:
             rng = np.random.default_rng(int(path.stem))
             bases = 0
             for p in reachable_bases(path, 40, seed=int(path.stem)):
-                X_WB = RigidTransform(np.asarray(p))
+                placed = solver.scene.at(RigidTransform(np.asarray(p)))
                 if bases == 2:
                     break
-                if not all(ik.solve_goal(i, X_WB).solutions for i in range(len(solver.goals))):
+                if not all(ik.solve_goal(i, placed).solutions for i in range(len(solver.goals))):
                     continue
                 bases += 1
                 for i in range(len(solver.goals)):
-                    closed = ik.postures(i, X_WB)[0]
-                    flips = numerical.postures(i, X_WB)[0]
+                    closed = ik.postures(i, placed)[0]
+                    flips = numerical.postures(i, placed)[0]
                     prog = ik._program(i, False)
                     long: list[np.ndarray] = []
                     for q0 in rng.uniform(*one_turn(lim.q_lower, lim.q_upper), (args.starts, len(lim.q_lower))):
-                        q = prog.solve(X_WB, q0)
+                        q = prog.solve(placed, q0)
                         if q is not None and not any(angular_distance(q, x) < ik.options.distinct for x in long):
                             long.append(q)
 

@@ -42,7 +42,7 @@ DEFAULT_CSV = ROOT / "out" / "bench_solver_s6.csv"
 def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:
     """The base position [m] of every row of a bench_solver CSV (rows in evaluation order): the
     generator's draws, one per row, from each task's basePlacement box."""
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     rng = np.random.default_rng(seed)
     bases: list[np.ndarray] = []
@@ -53,20 +53,21 @@ def replay_bases(df: pd.DataFrame, seed: int = 2024) -> list[np.ndarray]:
 
 
 class Trace:
-    """Records what one evaluation's motion stage tried, by wrapping the planner's repair methods on
-    the instance (the planner itself is unchanged) and keeping the EdgeBook it builds."""
+    """Records what one evaluation's motion stage tried, by wrapping the repair functions of
+    ``drake_bpo.pipeline.motion.repairs`` while it runs, and keeping the EdgeBook the planner builds."""
 
     def __init__(self, planner):
-        import drake_bpo.motion as motion
+        import drake_bpo.pipeline.motion.planner as motion
+        import drake_bpo.pipeline.motion.repairs as repairs
 
-        self.planner, self.motion = planner, motion
+        self.planner, self.motion, self.repairs = planner, motion, repairs
         self.events: list[tuple] = []
         self.books: list = []
         self._saved = {}
 
     def __enter__(self):
-        p, ev, books = self.planner, self.events, self.books
-        names = ("via_path", "find_via", "find_two_vias", "optimize")
+        p, ev, books = self.repairs, self.events, self.books
+        names = ("via_path", "find_via", "find_two_vias", "kto_path")
         self._saved = {n: getattr(p, n) for n in names}
 
         def wrap(name, f):
@@ -74,7 +75,7 @@ class Trace:
                 t0 = time.process_time()
                 out = f(*args, **kw)
                 kind = name
-                if name == "optimize":  # from the straight line (a repair) or smoothing a via path
+                if name == "kto_path":  # from the straight line (a repair) or smoothing a via path
                     kind = "kto" if kw.get("max_duration") is None else "smooth"
                 ev.append((kind, out is not None, time.process_time() - t0))
                 return out
@@ -94,8 +95,8 @@ class Trace:
         return self
 
     def __exit__(self, *exc):
-        for n in self._saved:
-            delattr(self.planner, n)  # back to the class's methods
+        for n, f in self._saved.items():
+            setattr(self.repairs, n, f)  # back to the module's functions
         self.motion.EdgeBook = self._book_class
         return False
 
@@ -132,7 +133,7 @@ class Trace:
 
 def first_tour_edges(solver, X_WB, solutions) -> str:
     """The first tour by the straight-line bound and which of its straight edges collide."""
-    from drake_bpo.motion import TourGraph
+    from drake_bpo.pipeline.motion import TourGraph
 
     planner, scene = solver.motion, solver.scene
     n = len(solutions)
@@ -143,7 +144,7 @@ def first_tour_edges(solver, X_WB, solutions) -> str:
         return "no tour"
     out = []
     for a, i, b, j in tour.edges():
-        free = scene.edge_free(X_WB, graph.nodes[a][i], graph.nodes[b][j])
+        free = scene.at(X_WB).edge_free(graph.nodes[a][i], graph.nodes[b][j])
         out.append(f"{a}->{b} {'free' if free else 'COLLIDES'}")
     return f"bound {tour.cost:.2f} s: " + ", ".join(out)
 
@@ -174,9 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from pydrake.math import RigidTransform
 
-    from drake_bpo.solver import SolverOptions, TaskSolver
-    from drake_bpo.task import load_task
-    from drake_bpo.validate import validate
+    from drake_bpo.pipeline.solver import SolverOptions, TaskSolver
+    from drake_bpo.model.task import load_task
+    from drake_bpo.pipeline.validate import validate
 
     if not SIMPLE.is_dir() or not args.csv.is_file():
         print(f"needs {SIMPLE} and {args.csv}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""The closed-form IK (drake_bpo.analytic_ik) on real Drake plants and a real eaik: every posture it
+"""The closed-form IK (drake_bpo.pipeline.analytic_ik) on real Drake plants and a real eaik: every posture it
 returns matches forward kinematics, the bundled robot's anti-parallel axes are handled, and an arm
 without a closed form falls back to the numerical search."""
 
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_bpo.analytic_ik import NUMERICAL, _axes_and_offsets, _round, closed_form, ik_kind
-from drake_bpo.ik import angular_distance
-from drake_bpo.robot import Robot, one_turn
-from drake_bpo.solver import TaskSolver
-from drake_bpo.task import load_task
-from drake_bpo.urdf_robot import load_robot
+from drake_bpo.pipeline.analytic_ik import NUMERICAL, _axes_and_offsets, _round, closed_form, ik_kind
+from drake_bpo.pipeline.ik import angular_distance
+from drake_bpo.model.robot import Robot, one_turn
+from drake_bpo.pipeline.solver import TaskSolver
+from drake_bpo.model.task import load_task
+from drake_bpo.model.urdf_robot import load_robot
 from tests.conftest import box_task_dict
 
 
@@ -32,7 +32,7 @@ def test_every_posture_matches_forward_kinematics_and_the_configuration_is_among
     """300 random configurations within the limits: the postures of each one's TCP pose that Drake's
     forward kinematics puts at that pose (to 1e-9) include the configuration itself (modulo 2π,
     1e-5 rad). Some answers are not exact (least-squares ones, where a branch does not reach the
-    pose): the solver keeps only those its pose program accepts (drake_bpo.ik)."""
+    pose): the solver keeps only those its pose program accepts (drake_bpo.pipeline.ik)."""
     arm = robot.closed_form
     assert arm is not None and arm.family == "6R-THREE_INNER_PARALLEL"
     lo, hi = one_turn(robot.limits.q_lower, robot.limits.q_upper)
@@ -104,9 +104,10 @@ def test_an_arm_without_a_closed_form_keeps_the_numerical_search(tmp_path):
     task_file.write_text(json.dumps(box_task_dict([((2.0, 2.0, 2.0), (0.1, 0.1, 0.1))], [goal], base_box=0.01)))
     solver = TaskSolver(load_task(task_file), spec)
     assert solver.ik.closed_form is None
-    found, solves = solver.ik.postures(0, RigidTransform())
+    placed = solver.scene.at(RigidTransform())
+    found, solves = solver.ik.postures(0, placed)
     assert found and solves >= 1
-    assert all(solver.goals[0].contains(solver.scene.tcp_pose(RigidTransform(), q)) for q in found)
+    assert all(solver.goals[0].contains(placed.tcp_pose(q)) for q in found)
 
 
 def test_a_rotated_base_gets_the_same_postures_as_its_goal_pose_in_the_base_frame(robot, tmp_path):
@@ -119,11 +120,12 @@ def test_a_rotated_base_gets_the_same_postures_as_its_goal_pose_in_the_base_fram
     task_file.write_text(json.dumps(box_task_dict([((2.0, 2.0, 2.0), (0.1, 0.1, 0.1))],
                                                   [X_WG.GetAsMatrix4().tolist()], base_box=0.2)))
     solver = TaskSolver(load_task(task_file))
-    found, solves = solver.ik.postures(0, X_WB)
+    placed = solver.scene.at(X_WB)
+    found, solves = solver.ik.postures(0, placed)
     assert solves == 0 and found
     assert min(angular_distance(q0, q) for q in found) < 1e-6
     for q in found:
-        assert np.abs(solver.scene.tcp_pose(X_WB, q).GetAsMatrix4() - X_WG.GetAsMatrix4()).max() < 1e-9
+        assert np.abs(placed.tcp_pose(q).GetAsMatrix4() - X_WG.GetAsMatrix4()).max() < 1e-9
 
 
 def test_closed_form_of_a_plant_without_six_joints_is_none(robot):
@@ -140,7 +142,7 @@ def test_robot_and_inspect_print_which_ik_the_arm_gets(tmp_path):
     import subprocess
     import sys
 
-    from drake_bpo.generate import example_task_path
+    from drake_bpo.model.generate import example_task_path
 
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "drake_bpo.cli", *args], capture_output=True, text=True)

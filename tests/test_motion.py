@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
-from drake_bpo.generate import example_task_path
-from drake_bpo.motion import (Edge, MotionPlanner, Piece, StraightSearch, TourGraph, ViaSearch, _reverse_piece,
-                              best_cycle, cyclic_orders, held_karp_order)
-from drake_bpo.robot import robot_spec
-from drake_bpo.solver import TaskSolver, pose_rng
-from drake_bpo.task import load_task
-from drake_bpo.timing import straight_line_time
-from drake_bpo.validate import validate
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.motion import (STRATEGIES, Edge, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
+                              ViaSearch, best_cycle, cyclic_orders, default_strategies, held_karp_order, retract,
+                              retracts, reverse_piece)
+from drake_bpo.model.robot import robot_spec
+from drake_bpo.pipeline.solver import TaskSolver, pose_rng
+from drake_bpo.model.task import load_task
+from drake_bpo.pipeline.timing import straight_line_time
+from drake_bpo.pipeline.validate import validate
 from tests.conftest import SIMPLE, first_pose, ik_feasible, needs_bpo24
 
 
@@ -43,9 +44,9 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
     for _ in range(150):
         qa = sols[rng.integers(len(sols))][0]
         qb = rng.uniform(np.maximum(lim.q_lower, -np.pi), np.minimum(lim.q_upper, np.pi))
-        full = bool(scene.checker.CheckEdgeCollisionFree(scene.full_q(X_WB, qa), scene.full_q(X_WB, qb)))
-        assert scene.edge_free(X_WB, qa, qb) == full
-        if not scene.edge_free(X_WB, qa, qb, coarse=True):
+        full = bool(scene.checker.CheckEdgeCollisionFree(scene.at(X_WB).full_q(qa), scene.at(X_WB).full_q(qb)))
+        assert scene.at(X_WB).edge_free(qa, qb) == full
+        if not scene.at(X_WB).edge_free(qa, qb, coarse=True):
             assert not full  # the screen rejects only edges that do collide
         verdicts.append(full)
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of edges were exercised
@@ -53,17 +54,18 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
 
 def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example):
     task, solver = example
-    scene, planner = solver.scene, solver.motion
+    scene = solver.scene
     X_WB, sols = feasible_ik(solver, np.random.default_rng(1))
     q = sols[0][0]
-    X_WT = scene.tcp_pose(X_WB, q)
+    X_WT = scene.at(X_WB).tcp_pose(q)
     offset = -0.1 * X_WT.rotation().matrix()[:, 2]  # 10 cm back along the tool axis
-    r = planner.retract(scene.at(X_WB), q, offset)
-    X_WR = scene.tcp_pose(X_WB, r)
+    placed = scene.at(X_WB)
+    r = retract(placed, q, offset)
+    X_WR = placed.tcp_pose(r)
     assert np.linalg.norm(X_WR.translation() - (X_WT.translation() + offset)) < 2e-3
     assert (X_WT.rotation().inverse() @ X_WR.rotation()).ToAngleAxis().angle() < 0.01
-    for c in planner.retracts(scene.at(X_WB), q):
-        assert scene.collision_free(X_WB, c)
+    for c in retracts(placed, q, solver.options.motion.retract_distances):
+        assert placed.collision_free(c)
 
 
 def test_the_strategies_run_in_order_and_one_runs_alone(example):
@@ -99,6 +101,14 @@ def test_the_strategies_run_in_order_and_one_runs_alone(example):
     two = MotionPlanner(solver.scene, solver.options.motion, strategies=solver.motion.strategies[:2])
     r = two.plan(placed, sols, pose_rng(X_WB))
     assert (r.strategy, r.order, r.lower_bound, r.repairs) == (full.strategy, full.order, full.lower_bound, full.repairs)
+
+
+def test_the_default_strategies_follow_the_list_and_take_their_settings_from_the_options():
+    options = MotionOptions(max_repairs=5, max_kto=2, rescue_repairs=0, shifted=False)
+    strategies = default_strategies(options)
+    assert [type(s) for s in strategies] == list(STRATEGIES)
+    assert [s.name for s in strategies] == ["straight", "vias", "shifted", "kto", "rescue"]
+    assert [vars(s) for s in strategies] == [{}, {"repairs": 5}, {"enabled": False}, {"repairs": 2}, {"repairs": 0}]
 
 
 def _brute_cycle(mats):
@@ -177,7 +187,7 @@ def test_a_reversed_kto_piece_runs_the_same_path_backwards():
     ctrl = [np.array([[k], [k * k], [1.0 - k]], float) for k in range(6)]
     path = BsplineTrajectory(basis, ctrl)
     piece = Piece(ctrl[0].ravel(), ctrl[-1].ravel(), path, "kto")
-    back = _reverse_piece(piece)
+    back = reverse_piece(piece)
     for s in np.linspace(0, 1, 7):
         np.testing.assert_allclose(back.path.value(s), path.value(1 - s), atol=1e-12)
     np.testing.assert_array_equal(back.q_start, piece.q_end)
@@ -214,10 +224,10 @@ def test_a_configuration_fcl_cannot_check_counts_as_colliding(first_wrist):
     q = np.array([-0.003073268528345441, -2.7518763314243744, -3.1513655080870695, -4.063095897942297,
                   -1.0789345831173023, -1.1536015413973186])
     with pytest.raises(RuntimeError):  # the reproducer still reproduces
-        scene.checker.CheckConfigCollisionFree(scene.full_q(X_WB, q))
-    assert scene.collision_free(X_WB, q) is False
-    assert scene.min_distance(X_WB, q) == -np.inf
-    assert scene.edge_free(X_WB, q, q + 0.01) is False
+        scene.checker.CheckConfigCollisionFree(scene.at(X_WB).full_q(q))
+    assert scene.at(X_WB).collision_free(q) is False
+    assert scene.at(X_WB).min_distance(q) == -np.inf
+    assert scene.at(X_WB).edge_free(q, q + 0.01) is False
 
 
 #: A base of task 66 where the cascade finds no motion under the 12 mm planning margin: the 38th
@@ -234,7 +244,7 @@ def task66_solvers(first_wrist):
     the robot the reproducers were found with."""
     from dataclasses import replace
 
-    from drake_bpo.solver import SolverOptions
+    from drake_bpo.pipeline.solver import SolverOptions
 
     task = load_task(SIMPLE / "66.json")
     spec = robot_spec(module_set=first_wrist)

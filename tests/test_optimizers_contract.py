@@ -1,6 +1,6 @@
 """The ask/tell contract of base.py, checked for every registered optimizer on both parameter spaces of the
 bundled example task, with a cheap analytic objective standing in for the task solver (SGD gets the
-task's real kinematics, ``drake_bpo.kinematics``, and nothing more: a test fails if any optimizer uses
+task's real kinematics, ``drake_bpo.pipeline.kinematics``, and nothing more: a test fails if any optimizer uses
 anything beyond the documented interface); then what is specific to the GA, BO, TPE and CMA-ES."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pydrake.math import RigidTransform
 
 from drake_bpo.optimizers.base import (TRACE_COLUMNS, Budget, Evaluation, make_optimizer, optimizer_class,
                                       optimizer_names, run)
-from drake_bpo.space import Space, make_space
-from drake_bpo.generate import example_task_path
-from drake_bpo.kinematics import Kinematics
+from drake_bpo.model.space import Space, make_space
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.pipeline.kinematics import Kinematics
 
 TASK_FILE = example_task_path("simple_0")
 NAMES = optimizer_names()
@@ -60,8 +60,8 @@ _KINEMATICS: list = []
 def kinematics():
     """The bundled task's kinematics (``TaskSolver.kinematics``), built once."""
     if not _KINEMATICS:
-        from drake_bpo.solver import TaskSolver
-        from drake_bpo.task import load_task
+        from drake_bpo.pipeline.solver import TaskSolver
+        from drake_bpo.model.task import load_task
 
         _KINEMATICS.append(TaskSolver(load_task(TASK_FILE)).kinematics)
     return _KINEMATICS[0]
@@ -75,7 +75,7 @@ def make(name: str, space: Space, seed: int, **params):
 
 @pytest.fixture(scope="module")
 def spaces() -> dict[str, Space]:
-    from drake_bpo.task import load_task
+    from drake_bpo.model.task import load_task
 
     task = load_task(TASK_FILE)
     return {name: make_space(name, task) for name in SPACES}
@@ -579,7 +579,7 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
     import yaml
 
     from drake_bpo.errors import InputError
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump({key: value}))
@@ -589,7 +589,7 @@ def test_a_bad_params_file_names_the_file_and_the_field(tmp_path, name, key, val
 
 
 def test_a_good_params_file_passes_its_values_through(tmp_path):
-    from drake_bpo.config import load_params
+    from drake_bpo.run.config import load_params
 
     path = tmp_path / "params.yaml"
     path.write_text("lr: 0.1\nextra_postures: 1\nscreen_collisions: false\n")
@@ -673,11 +673,53 @@ def test_defaults_come_from_the_schema_and_pass_it():
         assert check_params(name, cls.schema, {}) == cls.defaults
 
 
-def test_readme_hyperparameter_table_is_the_schemas():
+#: the annotation of a constructor's hyperparameter, by its schema kind (CMA-ES's population_size also
+#: takes None, YAML's null)
+ANNOTATIONS = {"float": "float", "int": "int", "bool": "bool", "choice": "str"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_constructor_names_the_schemas_hyperparameters(name):
+    import inspect
+
+    from drake_bpo.optimizers.schema import signature_problem
+
+    cls = optimizer_class(name)
+    parameters = inspect.signature(cls.__init__).parameters
+    named = {n: p for n, p in parameters.items() if p.kind is p.KEYWORD_ONLY}
+    assert list(parameters)[:4] == ["self", "space", "seed", "kinematics"]
+    assert [(n, p.default) for n, p in named.items()] == [(p.name, p.default) for p in cls.schema]
+    assert signature_problem(name, cls.__init__, cls.schema) is None
+    for p in cls.schema:
+        assert named[p.name].annotation in (ANNOTATIONS[p.kind], f"{ANNOTATIONS[p.kind]} | None"), p.name
+        assert f"{p.name} ({p.kind}, default " in cls.__init__.__doc__  # documented from the schema
+    if cls.schema:  # the others' values pass on to the schema's check, which names them
+        assert list(parameters)[-1] == "unknown" and parameters["unknown"].kind is inspect.Parameter.VAR_KEYWORD
+
+
+def test_a_constructor_that_drifts_from_its_schema_is_refused():
+    from drake_bpo.optimizers.base import Optimizer, register
+    from drake_bpo.optimizers.schema import Param
+
+    class Drifted(Optimizer):
+        name = "test_drifted"
+        schema = (Param("a", "int", 1), Param("b", "float", 0.5))
+
+        def __init__(self, space, seed=0, kinematics=None, *, b: float = 0.5, a: int = 1, **unknown):
+            super().__init__(space, seed, kinematics, a=a, b=b, **unknown)
+
+    with pytest.raises(ValueError, match=r"test_drifted: the constructor's keyword-only parameters \{'b': 0.5, 'a': 1\} "
+                                         r"differ from the schema's hyperparameters \{'a': 1, 'b': 0.5\}"):
+        register(Drifted)
+    assert "test_drifted" not in optimizer_names()
+
+
+def test_docs_hyperparameter_table_is_the_schemas():
     from pathlib import Path
 
     from drake_bpo.optimizers.schema import markdown_table
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    table = markdown_table(optimizer_class(n) for n in NAMES)
-    assert table in readme, "README's hyperparameter table differs from the schemas: paste markdown_table()'s output"
+    page = (Path(__file__).resolve().parents[1] / "docs" / "how_it_works.md").read_text()
+    bundled = [optimizer_class(n) for n in NAMES if optimizer_class(n).__module__.startswith("drake_bpo.")]
+    table = markdown_table(bundled)  # a plugin installed in this venv is not in the docs
+    assert table in page, "docs/how_it_works.md's hyperparameter table differs from the schemas: paste markdown_table()'s output"

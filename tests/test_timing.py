@@ -1,4 +1,4 @@
-"""Tests of drake_bpo.timing: closed-form straight-line times, the analytic profile, Drake Toppra on
+"""Tests of drake_bpo.pipeline.timing: closed-form straight-line times, the analytic profile, Drake Toppra on
 straight and curved paths (with and without torque limits), and the sampled cycle."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from drake_bpo import timing as tm
-from drake_bpo.robot import Limits
+from drake_bpo.pipeline import timing as tm
+from drake_bpo.model.robot import Limits
 from tests.conftest import NO_BPO24, SIMPLE, bpo24_available
 
 TASK = SIMPLE / "0.json"
@@ -24,8 +24,8 @@ def scene():
     ignores obstacles, and this keeps these tests independent of the obstacle geometry code."""
     if not bpo24_available():
         pytest.skip(f"{NO_BPO24} (its task 3g_3o/0 gives the scene)")
-    from drake_bpo.scene import Scene
-    from drake_bpo.task import load_task
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.model.task import load_task
 
     return Scene(replace(load_task(TASK), obstacles=()))
 
@@ -196,7 +196,7 @@ def test_time_path_input_errors_raise_and_still_paths_take_no_time(scene, X_WB):
 def test_inverse_dynamics_at_rest_is_gravity_torque(scene, X_WB):
     q = np.array([[0.3, 0.7, -0.4, 0.2, 0.9, -0.1], [1.0, -0.2, 0.8, 0.0, -0.5, 0.4]])
     tau = tm.inverse_dynamics(scene.at(X_WB), q, np.zeros_like(q), np.zeros_like(q))
-    assert np.allclose(tau, [scene.gravity_torque(X_WB, qi) for qi in q], atol=1e-9)
+    assert np.allclose(tau, [scene.at(X_WB).gravity_torque(qi) for qi in q], atol=1e-9)
     assert np.max(np.abs(tau)) > 1.0
 
 
@@ -340,7 +340,7 @@ def test_inverse_dynamics_matches_mass_matrix_bias_and_gravity(scene, X_WB):
     plant, ctx = scene.plant, scene.plant.CreateDefaultContext()
     arm = scene.arm_v_index
     for i in range(len(q)):
-        plant.SetPositions(ctx, scene.full_q(X_WB, q[i]))
+        plant.SetPositions(ctx, scene.at(X_WB).full_q(q[i]))
         v, vd = np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
         v[arm], vd[arm] = dq[i], ddq[i]
         plant.SetVelocities(ctx, v)
@@ -355,10 +355,10 @@ def test_a_smoothed_via_path_that_cannot_be_timed_falls_back_to_its_vias(X_WB):
     torque than J2 has) is timed as the straight via path it smooths, resting at the via."""
     from pydrake.trajectories import PiecewisePolynomial
 
-    from drake_bpo.generate import example_task_path
-    from drake_bpo.motion import Method, MotionResult, Piece
-    from drake_bpo.scene import Scene
-    from drake_bpo.task import load_task
+    from drake_bpo.model.generate import example_task_path
+    from drake_bpo.pipeline.motion import Method, MotionResult, Piece
+    from drake_bpo.geometry.scene import Scene
+    from drake_bpo.model.task import load_task
 
     weak = Scene(replace(load_task(example_task_path("simple_0")), obstacles=()))
     weak.limits = replace(weak.limits, tau_max=np.array([180.0, 60.0, 180.0, 40.0, 40.0, 40.0]))

@@ -14,10 +14,10 @@ import pytest
 
 from drake_bpo.cli import main
 from drake_bpo.errors import DrakeBpoError, InputError, SolutionError
-from drake_bpo.generate import example_task_path
-from drake_bpo.solution import write_solution
-from drake_bpo.task import load_task
-from drake_bpo.viz import PATHS, Viewer, new_meshcat, write_html
+from drake_bpo.model.generate import example_task_path
+from drake_bpo.model.solution import write_solution
+from drake_bpo.model.task import load_task
+from drake_bpo.views.viz import PATHS, Viewer, new_meshcat, write_html
 from tests.conftest import first_success
 
 CHROMIUM = Path("/usr/bin/chromium")
