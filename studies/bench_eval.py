@@ -91,8 +91,12 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
     JSON row per evaluation to ``rows_file``."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.pipeline.solver import TaskSolver
-    from drake_bpo.model.task import load_task
+    try:
+        from drake_bpo.model.task import load_task
+        from drake_bpo.pipeline.solver import TaskSolver
+    except ImportError:  # a checkout from before the layout by layer (the code before, --python)
+        from drake_bpo.solver import TaskSolver  # old flat paths: the code before
+        from drake_bpo.task import load_task  # old flat paths: the code before
 
     jobs = json.loads(jobs_file.read_text())
     with rows_file.open("w") as f:

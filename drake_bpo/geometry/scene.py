@@ -44,6 +44,7 @@ from pydrake.planning import RobotCollisionType, RobotDiagramBuilder, SceneGraph
 from pydrake.systems.framework import Context
 
 from drake_bpo.errors import check_ranges
+from drake_bpo.geometry.collision_screen import CollisionScreen, collision_screen
 from drake_bpo.geometry.mesh_distance import MeshDistance
 from drake_bpo.geometry.meshes import convex_pieces
 from drake_bpo.model.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
@@ -82,6 +83,10 @@ class SceneOptions:
             :meth:`PlacedScene.min_distance` measure the mesh's real triangles instead
             (:class:`drake_bpo.geometry.mesh_distance.MeshDistance`, same paddings); the pieces stick out
             beyond the mesh by centimetres.
+        screen: decide configurations by two boolean collision queries where they settle the
+            checker's verdict, and by the checker's signed distances only where they do not
+            (:mod:`drake_bpo.geometry.collision_screen`: the same verdicts, 2-5x fewer microseconds per
+            configuration). False: the checker decides every configuration (the validator's scene).
     """
 
     edge_step_size: float = 0.05
@@ -89,6 +94,7 @@ class SceneOptions:
     margin: float = 0.0
     cull_margin: float = 0.5
     exact_meshes: bool = False
+    screen: bool = True
 
     def __post_init__(self) -> None:
         check_ranges(self, positive=("edge_step_size",))
@@ -261,6 +267,14 @@ class Scene:
         self._say(f"collision checker built in {time.perf_counter() - t0:.1f} s")
         return checker
 
+    @cached_property
+    def screen(self) -> CollisionScreen | None:
+        """The collision screen in front of :attr:`checker` (``options.screen``), None where it is off
+        or could not reproduce the checker's verdicts (:func:`collision_screen`)."""
+        if not self.options.screen:
+            return None
+        return collision_screen(self.diagram, self.plant, self.scene_graph, self.checker)
+
     def minimum_distance_constraint(self, bound: float, influence: float) -> MinimumDistanceLowerBoundConstraint:
         """MinimumDistanceLowerBoundConstraint(bound [m], influence offset [m]) over q_full, evaluated in
         :attr:`context`; one per (bound, influence), shared by every program that adds it (building one
@@ -326,6 +340,7 @@ class PlacedScene:
         self.scene, self.X_WB = scene, scene.base_pose(X_WB)
         self._q_base = np.zeros(scene.plant.num_positions())  # the base's coordinates, the arm at 0
         self._q_base[scene.base_q_index] = scene.base_coordinates(self.X_WB)
+        self._free_ends: set[bytes] = set()  # edge ends the screen found free (q_full.tobytes())
 
     @property
     def base_coordinates(self) -> np.ndarray:
@@ -366,7 +381,9 @@ class PlacedScene:
         colliding, here and in :meth:`edge_free` and :meth:`min_distance`."""
         scene = self.scene
         try:
-            free = bool(scene.checker.CheckConfigCollisionFree(self.full_q(q)))
+            q_full = self.full_q(q)
+            screen = scene.screen
+            free = screen.config_free(q_full) if screen is not None else bool(scene.checker.CheckConfigCollisionFree(q_full))
         except RuntimeError:
             free = False
         if free or not scene._exact(exact):
@@ -394,7 +411,15 @@ class PlacedScene:
         scene = self.scene
         checker, a, b = scene.checker, self.full_q(q_a), self.full_q(q_b)
         step = scene.options.coarse_edge_step
+        fine = scene.options.edge_step_size
+        screen = scene.screen
         try:
+            if screen is not None:  # the same passes, screened
+                if step > fine:
+                    free = screen.edge_free(a, b, step, self._free_ends)
+                    if not free or coarse:
+                        return free
+                return screen.edge_free(a, b, fine, self._free_ends)
             if step > scene.options.edge_step_size:
                 checker.set_edge_step_size(step)
                 try:

@@ -105,7 +105,8 @@ def validate(task: Task, solution: Solution, *, margin: float = DEFAULT_MARGIN, 
         rep.fail(f"robot: {why}")
         return rep
     # The edges between samples are short: the planner's coarse pre-pass would only repeat end points.
-    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, margin=margin),
+    scene = Scene(task, spec, SceneOptions(edge_step_size=edge_step, coarse_edge_step=0.0, margin=margin,
+                                               screen=False),
                   fixed_base=X_WB)
     lim = scene.limits
     t, q, dq, ddq = (np.asarray(a, float) for a in (solution.t, solution.q, solution.dq, solution.ddq))
