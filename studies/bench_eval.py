@@ -10,7 +10,9 @@ pipeline profiled to match):
                and by this code, task by task in turn: the pose-IK stage per goal, evaluations that
                fail at IK, successful evaluations per set (median CPU [ms], ratio), the CPU per goal of
                the new code (linear in goals?), and the verdicts: feasible before → feasible after,
-               and how the cost moved. The new code's straight segments kept by the torque screen are
+               and how the cost moved. With ``--robot`` (a URDF arm; no value: UR10 of
+               example-robot-data) the same for that arm, 10 bases per task.
+               The new code's straight segments kept by the torque screen are
                checked again at every torque sample (``timing.within_torque_limits``: disagreements).
 ``postures``   at IK-feasible bases of the tuning tasks (2 per task), the postures per goal of the
                closed form and of the numerical flip search (``IKOptions(analytic=False)``, the code
@@ -20,6 +22,7 @@ pipeline profiled to match):
                tasks and mean best cycle time per set.
 
     python studies/bench_eval.py speed postures --python ../old/.venv/bin/python
+    python studies/bench_eval.py speed --robot --python ../old/.venv/bin/python --out out/bench_eval_ur10
     python studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --workers 2
 
 Rows go to ``--out`` (default ``out/bench_eval``) as CSV; a finished part's CSV is read back, not
@@ -63,16 +66,18 @@ def task_files(out: Path) -> dict[str, list[Path]]:
     return files
 
 
-def reachable_bases(path: Path, count: int, seed: int) -> list[list[float]]:
+def reachable_bases(path: Path, count: int, seed: int, robot: str | None = None) -> list[list[float]]:
     """The first ``count`` seeded uniform base positions [m] of the task's box that pass the reach
-    stage (the reach test is the same in the old and the new code)."""
+    stage (the reach test is the same in the old and the new code) of the bundled robot, or of the
+    URDF arm ``robot``."""
     from pydrake.math import RigidTransform
 
-    from drake_bpo.pipeline.solver import TaskSolver
     from drake_bpo.model.task import load_task
+    from drake_bpo.model.urdf_robot import load_robot
+    from drake_bpo.pipeline.solver import TaskSolver
 
     task = load_task(path)
-    solver = TaskSolver(task)
+    solver = TaskSolver(task, load_robot(robot) if robot else None)
     rng = np.random.default_rng(seed)
     lo, hi = task.base.position_bounds()
     out = []
@@ -93,15 +98,18 @@ def worker(jobs_file: Path, rows_file: Path, audit: bool) -> None:
 
     try:
         from drake_bpo.model.task import load_task
+        from drake_bpo.model.urdf_robot import load_robot
         from drake_bpo.pipeline.solver import TaskSolver
     except ImportError:  # a checkout from before the layout by layer (the code before, --python)
         from drake_bpo.solver import TaskSolver  # old flat paths: the code before
         from drake_bpo.task import load_task  # old flat paths: the code before
+        from drake_bpo.urdf_robot import load_robot  # old flat paths: the code before
 
     jobs = json.loads(jobs_file.read_text())
     with rows_file.open("w") as f:
         for job in jobs:
-            solver = TaskSolver(load_task(job["task_file"]))
+            robot = job.get("robot")
+            solver = TaskSolver(load_task(job["task_file"]), load_robot(robot) if robot else None)
             for k, p in enumerate(job["bases"]):
                 r = solver.evaluate(RigidTransform(np.asarray(p, float)))
                 row = {"set": job["set"], "task": Path(job["task_file"]).stem, "base": k,
@@ -148,10 +156,12 @@ def part_speed(args) -> list[dict]:
     out = Path(args.out)
     files = task_files(out)
     rows = []
+    robot = str(args.robot) if args.robot else None
     for set_name, paths in files.items():
-        count = 10 if set_name in GENERATED else 20
+        count = 10 if set_name in GENERATED or robot else 20
         for i, path in enumerate(paths):
-            jobs = [{"set": set_name, "task_file": str(path), "bases": reachable_bases(path, count, seed=i)}]
+            jobs = [{"set": set_name, "task_file": str(path), "robot": robot,
+                     "bases": reachable_bases(path, count, seed=i, robot=robot)}]
             tag = f"{set_name}_{path.stem}"
             codes = [("before", args.python), ("after", sys.executable)] if args.python else [("after", sys.executable)]
             for code, python in codes:  # old and new in turn, task by task: the same drift for both
@@ -322,8 +332,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=float, default=60.0, help="CPU seconds per run (quality)")
     ap.add_argument("--workers", type=int, default=1, help="bench workers (quality)")
     ap.add_argument("--optimizers", nargs="+", default=["random", "sgd", "tpe"], help="(quality)")
+    ap.add_argument("--robot", nargs="?", const="ur10", default=None,
+                    help="(speed) a URDF arm instead of the bundled robot; without a value UR10 of "
+                         "example-robot-data (the robots extra); 10 bases per task")
     ARGS = args = ap.parse_args(argv)
     import pandas as pd
+
+    if args.robot == "ur10":
+        from drake_bpo.model.urdf_robot import example_robots
+
+        robots = example_robots()
+        if robots is None:
+            ap.error("--robot without a file needs example-robot-data (pip install -e '.[robots]')")
+        args.robot = robots / "ur_description/urdf/ur10_robot.urdf"
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

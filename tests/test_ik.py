@@ -129,3 +129,23 @@ def test_an_arm_whose_joints_turn_the_same_way_gets_its_own_elbow_flip():
         p = elbow(q)
         assert p[2] == -q[2]
         assert p[1] + s3 * p[2] + s4 * p[3] == pytest.approx(q[1] + s3 * q[2] + s4 * q[3], abs=1e-12)
+
+
+def test_the_clearance_verdict_is_the_sign_of_the_distance(feasible):
+    """``check`` decides by the collision test where it can (the scene's screen) and measures only
+    the rest: its verdict is CLEARANCE exactly when the smallest distance less the margin is
+    negative, and the distance it reports for such a posture is that one."""
+    solver, X_WB, solutions = feasible
+    placed = solver.scene.at(X_WB)
+    rng = np.random.default_rng(4)
+    postures = np.array([q for sols in solutions for q in sols])
+    qs = np.vstack([postures + rng.normal(0.0, s, postures.shape) for s in (0.05, 0.2, 0.6) for _ in range(4)])
+    verdicts = {Verdict.OK: 0, Verdict.CLEARANCE: 0}
+    for q in qs:
+        why, d = solver.ik.check(placed, q)
+        exact = placed.min_distance(q, influence=0.05, exact_below=0.0)
+        assert (why is Verdict.CLEARANCE) == (exact < 0), (q, exact)
+        if why is Verdict.CLEARANCE:
+            assert d == exact
+        verdicts[why] = verdicts.get(why, 0) + 1
+    assert verdicts[Verdict.OK] > 0 and verdicts[Verdict.CLEARANCE] > 0, verdicts

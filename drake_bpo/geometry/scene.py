@@ -320,6 +320,13 @@ class Scene:
         (:class:`drake_bpo.geometry.mesh_distance.MeshDistance`), built on first use."""
         return MeshDistance(self)
 
+    @property
+    def measures_meshes(self) -> bool:
+        """True when the scene's collision queries decide near mesh obstacles on their triangles
+        (``options.exact_meshes`` and mesh pieces present): then :meth:`PlacedScene.collision_free`
+        and the sign of :meth:`PlacedScene.min_distance` are two different exact tests."""
+        return self._exact(None)
+
     def _exact(self, exact: bool | None) -> bool:
         """Whether a rejected configuration goes to the exact mesh check (``exact``, default
         ``options.exact_meshes``): only when the scene holds mesh pieces."""

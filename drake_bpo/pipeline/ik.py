@@ -487,8 +487,14 @@ class GoalIK:
     def check(self, placed: PlacedScene, q: np.ndarray) -> tuple[Verdict, float]:
         """(verdict, d): :attr:`Verdict.OK` when q keeps the scene's margin and the static torque
         limits, else :attr:`Verdict.CLEARANCE` or :attr:`Verdict.TORQUE`; d [m] is the smallest distance
-        less the margin (the checker's), so the margin holds exactly when d >= 0."""
-        d = placed.min_distance(q, influence=0.05, exact_below=0.0)
+        less the margin (the checker's), so the margin holds exactly when d >= 0.
+
+        The collision test (the scene's screen, ~20 µs) decides first where it is the same test (no
+        exact mesh distances): a configuration it finds free keeps the margin, d is then not computed
+        (+inf); only the others are measured (~150 µs), d ranking them for the clearance program."""
+        d = math.inf
+        if placed.scene.measures_meshes or not placed.collision_free(q):
+            d = placed.min_distance(q, influence=0.05, exact_below=0.0)
         if d < 0:
             return Verdict.CLEARANCE, d
         if self.check_torque and not self.torque_ok(placed, q):
@@ -554,11 +560,13 @@ class GoalIK:
         X_BG = placed.X_WB.inverse() @ self.goals[i].X_WG
         Q = self.canonical(self.closed_form.candidates(X_BG))
         Q = Q[np.all((Q >= self._lower) & (Q <= self._upper), axis=1)]
-        found: list[np.ndarray] = []
-        for q, ok in zip(Q, prog.accepts_all(placed, Q)):
-            if ok and not any(angular_distance(q, p) < SAME_POSTURE for p in found):
-                found.append(q)
-        return found
+        ok = prog.accepts_all(placed, Q)
+        same = np.abs((Q[:, None, :] - Q[None, :, :] + math.pi) % TWO_PI - math.pi).max(axis=2) < SAME_POSTURE
+        kept: list[int] = []
+        for k in range(len(Q)):  # in eaik's order, as angular_distance pair by pair
+            if ok[k] and not any(same[k, j] for j in kept):
+                kept.append(k)
+        return [Q[k] for k in kept]
 
     def solve_goal(self, i: int, placed: PlacedScene, deadline: float | None = None) -> GoalIKResult:
         """The collision-free postures of goal i at the placed scene's base (see the module doc):
