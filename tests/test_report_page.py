@@ -28,7 +28,10 @@ from drake_bpo.views.report_page import REPORT_FILE, write_report
 from drake_bpo.run.task_run import read_trace
 
 CHROMIUM = Path("/usr/bin/chromium")
-BUDGET = "4"  # s CPU of the solve
+BUDGET = "30"  # s CPU of the solve, an upper bound: the run is bounded by MAX_EVALS
+#: evaluations of the solve: a count, not seconds, so that the polish stage (its last 10 %) starts at the same
+#: evaluation on any machine — with a CPU budget alone one slow evaluation can swallow the stage's share
+MAX_EVALS = "150"
 ERROR_SAMPLES = 4  # perturbed bases per robustness record
 POSITION_ERROR = 0.005  # m
 ANGLE_ERROR = 1.0  # deg
@@ -37,9 +40,9 @@ ANGLE_ERROR = 1.0  # deg
 # ---- the folders ------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory) -> Path:
-    """A real solve folder: ``drake-bpo solve --report`` on the bundled example task, random search, 4 s CPU."""
+    """A real solve folder: ``drake-bpo solve --report`` on the bundled example task, random search, 150 evaluations."""
     out = tmp_path_factory.mktemp("solve") / "run"
-    assert main(["solve", "--optimizer", "random", "--budget", BUDGET, "--seed", "1", "--out", str(out),
+    assert main(["solve", "--optimizer", "random", "--budget", BUDGET, "--max-evals", MAX_EVALS, "--seed", "1", "--out", str(out),
                  "--no-progress", "--report", "--robust-samples", str(ERROR_SAMPLES)]) == 0
     assert (out / REPORT_FILE).is_file()  # solve --report
     return out
