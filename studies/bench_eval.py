@@ -18,12 +18,13 @@ pipeline profiled to match):
                closed form and of the numerical flip search (``IKOptions(analytic=False)``, the code
                before) against a 200-start random search of the same pose program (new code only).
 ``quality``    ``drake-bpo bench`` (``--optimizers``, ``--budget`` s CPU, seed 1, space xyz, file order)
-               on simple 0–19 and hard 0–9 with the code before (``--python``) and this code: solved
-               tasks and mean best cycle time per set.
+               on simple 0–19 and hard 0–9 (``--sets``) with the code before (``--python``) and this
+               code, task by task in turn (both under the same machine load): solved tasks, and the mean
+               best cycle time and the evaluations over the tasks both codes solved, per set and optimizer.
 
     python studies/bench_eval.py speed postures --python ../old/.venv/bin/python
     python studies/bench_eval.py speed --robot --python ../old/.venv/bin/python --out out/bench_eval_ur10
-    python studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --workers 2
+    python studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --sets hard
 
 Rows go to ``--out`` (default ``out/bench_eval``) as CSV; a finished part's CSV is read back, not
 run again (delete it to re-run).
@@ -218,24 +219,31 @@ def part_postures(args) -> list[dict]:
 
 
 def part_quality(args) -> list[dict]:
+    """``drake-bpo bench`` per task, the code before and this code in turn (so that both see the same
+    machine load), each task's runs in a folder of its own under ``--out`` (resumed when begun)."""
     import pandas as pd
 
     out = Path(args.out)
     rows = []
     codes = [("before", Path(args.python).parent), ("after", Path(sys.executable).parent)] if args.python \
         else [("after", Path(sys.executable).parent)]
-    for set_name, paths in SETS.items():
-        for code, bindir in codes:
-            folder = out / f"quality_{code}_{set_name}"
-            cmd = [str(bindir / "drake-bpo"), "bench", "--tasks", *map(str, paths), "--optimizers",
-                   *args.optimizers, "--spaces", "xyz", "--seeds", "1", "--budget", str(args.budget),
-                   "--workers", str(args.workers), "--no-progress", "--goal-order", "file", "--out", str(folder)]
-            print("drake-bpo bench ...", folder, flush=True)
-            subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL)  # resumes a folder it began
-            for rec in pd.read_csv(folder / "index.csv").to_dict("records"):
-                rows.append({"code": code, "set": set_name, "optimizer": rec["optimizer"],
-                             "task_file": rec["task_file"], "success": rec["success"],
-                             "best_cost": rec["best_cost"], "valid": rec["valid"]})
+    for set_name in args.sets:
+        for path in SETS[set_name]:
+            for code, bindir in codes:
+                folder = out / f"quality_{code}_{set_name}" / path.stem
+                cmd = [str(bindir / "drake-bpo"), "bench", "--tasks", str(path), "--optimizers",
+                       *args.optimizers, "--spaces", "xyz", "--seeds", "1", "--budget", str(args.budget),
+                       "--workers", str(args.workers), "--no-progress", "--goal-order", "file", "--out", str(folder)]
+                print(f"{set_name} {path.stem} {code}: drake-bpo bench ... {folder}", flush=True)
+                subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL)  # resumes a folder it began
+                index = folder / "index.csv"
+                if not index.is_file():
+                    continue
+                for rec in pd.read_csv(index).to_dict("records"):
+                    rows.append({"code": code, "set": set_name, "optimizer": rec["optimizer"],
+                                 "task_file": rec["task_file"], "success": rec["success"],
+                                 "best_cost": rec["best_cost"], "valid": rec["valid"],
+                                 "evaluations": rec.get("n_evals", np.nan)})
     return rows
 
 
@@ -307,12 +315,17 @@ def summarize(part: str, df) -> None:
         print(f"  the random search's postures: {int(df['random'].sum())}; closed-form postures it did not "
               f"find: {int(df['closed_form_extra'].sum())}")
     elif part == "quality":
-        g = df.groupby(["set", "optimizer", "code"], sort=False)
-        print("\n== quality: solved / mean best cycle time over the solved tasks ==")
-        for (set_name, opt, code), x in g:
-            solved = x["success"].astype(bool)
-            print(f"  {set_name:6s} {opt:7s} {code:6s}: {int(solved.sum())}/{len(x)} solved, "
-                  f"mean best {x.loc[solved, 'best_cost'].mean():.3f} s, valid {int(x['valid'].fillna(False).astype(bool).sum())}")
+        print("\n== quality: solved tasks; mean best cycle time and evaluations over the tasks every code solved ==")
+        codes = sorted(df["code"].unique(), key=lambda c: c != "before")
+        for (set_name, opt), x in df.groupby(["set", "optimizer"], sort=False):
+            solved = x[x["success"].astype(bool) & x["valid"].fillna(False).astype(bool)]
+            common = set.intersection(*(set(solved[solved.code == c]["task_file"]) for c in codes))
+            for code in codes:
+                mine = x[x.code == code]
+                s = solved[(solved.code == code) & solved["task_file"].isin(common)]
+                print(f"  {set_name:6s} {opt:7s} {code:6s}: {len(solved[solved.code == code])}/{len(mine)} solved; "
+                      f"over the {len(common)} solved by all: mean best {s['best_cost'].mean():.3f} s, "
+                      f"evaluations {int(s['evaluations'].sum())}")
 
 
 ARGS: argparse.Namespace
@@ -332,6 +345,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=float, default=60.0, help="CPU seconds per run (quality)")
     ap.add_argument("--workers", type=int, default=1, help="bench workers (quality)")
     ap.add_argument("--optimizers", nargs="+", default=["random", "sgd", "tpe"], help="(quality)")
+    ap.add_argument("--sets", nargs="+", choices=tuple(SETS), default=list(SETS),
+                    help="the tuning sets of the quality part (default: both)")
     ap.add_argument("--robot", nargs="?", const="ur10", default=None,
                     help="(speed) a URDF arm instead of the bundled robot; without a value UR10 of "
                          "example-robot-data (the robots extra); 10 bases per task")

@@ -11,9 +11,9 @@ import pytest
 from pydrake.math import BsplineBasis, KnotVectorType, RigidTransform
 
 from drake_bpo.model.generate import example_task_path
-from drake_bpo.pipeline.motion import (STRATEGIES, Edge, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
+from drake_bpo.pipeline.motion import (STRATEGIES, Edge, EdgeBook, MotionOptions, MotionPlanner, Piece, StraightSearch, TourGraph,
                               ViaSearch, best_cycle, cyclic_orders, default_strategies, held_karp_order, retract,
-                              retracts, reverse_piece)
+                              motion_key, retracts, reverse_piece)
 from drake_bpo.model.robot import robot_spec
 from drake_bpo.pipeline.solver import TaskSolver, pose_rng
 from drake_bpo.model.task import load_task
@@ -50,6 +50,38 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
             assert not full  # the screen rejects only edges that do collide
         verdicts.append(full)
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of edges were exercised
+
+
+def test_an_edge_and_its_2pi_twin_are_checked_once_with_the_same_verdict(example):
+    """Both ends of an edge turned by 2π in a joint: the same configurations modulo 2π, one check,
+    and the verdict the scene gives the twin itself; an edge with one end turned is another edge."""
+    task, solver = example
+    scene = solver.scene
+    rng = np.random.default_rng(4)
+    X_WB, sols = feasible_ik(solver, rng)
+    placed = scene.at(X_WB)
+    turn = np.zeros(6)
+    lim = scene.limits
+    verdicts = set()
+    for trial in range(12):
+        qa = np.clip(sols[trial % len(sols)][0], -np.pi, np.pi)
+        qb = rng.uniform(-np.pi, np.pi, 6)
+        k = trial % 6
+        qb[k] = np.copysign(qb[k], qa[k])  # both on one side of 0: the twin turns both toward the other
+        turn[:] = 0.0
+        turn[k] = 2 * np.pi if qa[k] < 0 else -2 * np.pi
+        assert np.all(lim.q_lower <= np.minimum(qa, qb) + turn) and np.all(np.maximum(qa, qb) + turn <= lim.q_upper)
+        assert motion_key(qa, qb) == motion_key(qa + turn, qb + turn)
+        assert motion_key(qa, qb) != motion_key(qa, qb + turn)
+        graph = TourGraph([[qa, qa + turn], [qb, qb + turn, qb + turn]], lim.v_max, lim.a_max, None)
+        book = EdgeBook(placed, graph)
+        first = book.check(0, 0, 1, 0).state
+        assert book.check(0, 1, 1, 1).state is first and book.checks == 1
+        assert first is (Edge.FREE if placed.edge_free(qa + turn, qb + turn) else Edge.COLLIDING)
+        book.check(0, 0, 1, 2)  # one end turned: a line through other configurations, checked
+        assert book.checks == 2
+        verdicts.add(first)
+    assert verdicts == {Edge.FREE, Edge.COLLIDING}  # both kinds were exercised
 
 
 def test_a_retract_moves_the_tcp_by_the_offset_and_keeps_its_orientation(example):
@@ -178,6 +210,37 @@ def test_the_tour_graph_finds_the_best_order_and_nodes_and_avoids_blocked_edges(
     again = graph.best_tour()
     assert again.cost == pytest.approx(brute(blocked)[0], rel=1e-12)
     assert (a0, i0, b0, j0) not in again.edges() and (b0, j0, a0, i0) not in again.edges()
+
+
+def test_the_tour_graph_keeps_its_answers_exact_while_costs_rise():
+    """Edges raised one after another (on the best tour and off it, to a finite cost or blocked): each
+    answer equals that of a graph built afresh with the same costs, order, nodes and cost alike (the
+    graph solves an order again only when an edge of its best tour rose)."""
+    rng = np.random.default_rng(6)
+    v, a = np.full(6, 2.0), np.full(6, 1.0)
+    nodes = [[rng.uniform(-2, 2, 6) for _ in range(int(rng.integers(2, 4)))] for _ in range(5)]
+    graph = TourGraph([list(x) for x in nodes], v, a, None)
+    raised: dict = {}
+    for step in range(40):
+        tour = graph.best_tour()
+        fresh = TourGraph([list(x) for x in nodes], v, a, None)
+        for key, value in raised.items():
+            fresh.set_cost(*key, value)
+        expect = fresh.best_tour()
+        if expect is None:
+            assert tour is None
+            break
+        assert (tour.cost, tour.order, tour.nodes) == (expect.cost, expect.order, expect.nodes)
+        if step % 3 == 2:  # an edge off the best tour
+            ga, gb = rng.choice(5, 2, replace=False)
+            key = (int(ga), int(rng.integers(len(nodes[ga]))), int(gb), int(rng.integers(len(nodes[gb]))))
+        else:
+            key = tour.edges()[int(rng.integers(5))]
+        old = float(graph.cost(key[0], key[2])[key[1], key[3]])
+        value = np.inf if step % 2 else old + 0.5
+        graph.set_cost(*key, value)
+        raised[key] = value
+    assert len(raised) > 20
 
 
 def test_a_reversed_kto_piece_runs_the_same_path_backwards():

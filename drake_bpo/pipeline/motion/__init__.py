@@ -60,7 +60,7 @@ placed at the base pose (``drake_bpo.geometry.scene.PlacedScene``, ``scene.at(X_
 once per evaluation; its edge book, repairs and KTO all query that.
 """
 
-from drake_bpo.pipeline.motion.edge_book import USABLE, Edge, EdgeBook, EdgeRecord, check_tour_edges
+from drake_bpo.pipeline.motion.edge_book import USABLE, Edge, EdgeBook, EdgeRecord, check_tour_edges, motion_key
 from drake_bpo.pipeline.motion.options import KtoOptions, MotionOptions, ViaOptions
 from drake_bpo.pipeline.motion.planner import MotionPlanner
 from drake_bpo.pipeline.motion.repairs import (EdgeRepair, KtoRepair, RepairKit, ViaRepair, find_two_vias, find_via,
@@ -72,7 +72,7 @@ from drake_bpo.pipeline.motion.strategies import (STRATEGIES, KtoSearch, Repairi
 from drake_bpo.pipeline.motion.tour_graph import (TWO_PI, Tour, TourGraph, best_cycle, cyclic_orders, edge_key,
                                          held_karp_order, posture_nodes, shifted_twins)
 
-__all__ = ["USABLE", "Edge", "EdgeBook", "EdgeRecord", "check_tour_edges", "KtoOptions", "MotionOptions",
+__all__ = ["USABLE", "Edge", "EdgeBook", "EdgeRecord", "check_tour_edges", "motion_key", "KtoOptions", "MotionOptions",
            "ViaOptions", "MotionPlanner", "EdgeRepair", "KtoRepair", "RepairKit", "ViaRepair", "find_two_vias",
            "find_via", "kto_path", "path_time", "retract", "retracts", "via_path", "via_pieces", "complete",
            "search", "Method", "MotionResult", "Piece", "reverse_piece", "STRATEGIES", "KtoSearch",

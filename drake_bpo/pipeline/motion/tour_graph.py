@@ -126,7 +126,8 @@ class TourGraph:
     An edge costs its straight-line time [s] until :meth:`set_cost` says otherwise (infinity for a
     colliding edge, a via path's time for a repaired one). :meth:`best_tour` is exact under the current
     costs for the orders it considers (see the module doc); it keeps its ranking of orders between
-    calls while costs only rise."""
+    calls while costs only rise, and solves an order's programme again only when an edge of that
+    order's best tour rose."""
 
     def __init__(self, nodes: list[list[np.ndarray]], v_max: np.ndarray, a_max: np.ndarray,
                  orders: list[tuple[int, ...]] | None):
@@ -138,6 +139,7 @@ class TourGraph:
         self._override: dict[tuple[int, int, int, int], float] = {}
         self._heap: list | None = None
         self._version = 0
+        self._raised: list[tuple[int, tuple[int, int, int, int]]] = []  # (version after, edge) of each raise
 
     @property
     def num_goals(self) -> int:
@@ -179,6 +181,9 @@ class TourGraph:
         self._version += 1
         if value < old:
             self._heap = None  # a bound went down: rank the orders again
+            self._raised.clear()
+        elif value > old:
+            self._raised.append((self._version, key))
 
     def add_nodes(self, k: int, qs: list[np.ndarray]) -> int:
         """Append configurations to goal k's nodes (skipping ones it has); returns how many were added.
@@ -196,6 +201,7 @@ class TourGraph:
                 del self._base[key]
                 self._cost.pop(key, None)
             self._heap = None
+            self._raised.clear()
             self._version += 1
         return added
 
@@ -244,9 +250,24 @@ class TourGraph:
             if version == self._version:
                 return Tour(value, orders[k], nodes)
             heapq.heappop(self._heap)
-            exact, nodes = self._exact(orders[k])
-            heapq.heappush(self._heap, (exact, self._version, k, nodes))
+            if version < 0 or not self._still_best(version, orders[k], nodes):
+                value, nodes = self._exact(orders[k])
+            heapq.heappush(self._heap, (value, self._version, k, nodes))
         return None
+
+    def _still_best(self, version: int, order: tuple[int, ...], nodes: list[int]) -> bool:
+        """Whether the best node choice of ``order`` found at ``version`` is still its best: costs have
+        only risen since (a fall or new nodes clear the heap), so it is unless one of its own edges rose.
+        The dynamic programme would return the same choice again (its ties go to the lower indices, and
+        only other choices got dearer)."""
+        n = len(order)
+        mine = {edge_key(order[k - 1], nodes[k - 1], order[k], nodes[k]) for k in range(n)}
+        for v, key in reversed(self._raised):
+            if v <= version:
+                return True
+            if key in mine:
+                return False
+        return True
 
 
 
