@@ -48,6 +48,8 @@ def test_the_coarse_screen_agrees_with_the_full_edge_check(example):
         assert scene.at(X_WB).edge_free(qa, qb) == full
         if not scene.at(X_WB).edge_free(qa, qb, coarse=True):
             assert not full  # the screen rejects only edges that do collide
+        else:  # passed the screen: the full pass alone gives the full verdict
+            assert scene.at(X_WB).edge_free(qa, qb, screened=True) == full
         verdicts.append(full)
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of edges were exercised
 

@@ -397,27 +397,29 @@ class PlacedScene:
             return free
         return scene.mesh_distance.free(self, q, scene.options.margin)
 
-    def edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False, exact: bool | None = None) -> bool:
+    def edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool = False, exact: bool | None = None,
+                  screened: bool = False) -> bool:
         """True when the straight joint-space segment q_a → q_b [rad] is collision-free (checked every
         ``edge_step_size`` rad, after a pass at ``coarse_edge_step``).
 
         ``coarse=True`` runs only the coarse pass: False is then certain, True means "probably free"
-        (a screen for candidates that are fully checked later). With ``exact`` (default
+        (a screen for candidates that are fully checked later). ``screened=True`` says the coarse pass
+        already passed this segment: only the full pass runs (the same verdict). With ``exact`` (default
         ``options.exact_meshes``) a rejected edge is checked again step by step, the steps the checker
         rejects on the mesh obstacles' triangles."""
         scene = self.scene
-        free = self._checker_edge_free(q_a, q_b, coarse)
+        free = self._checker_edge_free(q_a, q_b, coarse, screened and not coarse)
         if free or not scene._exact(exact):
             return free
         opt = scene.options
         step = opt.coarse_edge_step if coarse and opt.coarse_edge_step > opt.edge_step_size else opt.edge_step_size
         return scene.mesh_distance.edge_too_close(self, q_a, q_b, step, opt.margin) is None
 
-    def _checker_edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool) -> bool:
-        """:meth:`edge_free` by the collision checker alone."""
+    def _checker_edge_free(self, q_a: np.ndarray, q_b: np.ndarray, coarse: bool, screened: bool = False) -> bool:
+        """:meth:`edge_free` by the collision checker alone (``screened``: without the coarse pass)."""
         scene = self.scene
         checker, a, b = scene.checker, self.full_q(q_a), self.full_q(q_b)
-        step = scene.options.coarse_edge_step
+        step = 0.0 if screened else scene.options.coarse_edge_step
         fine = scene.options.edge_step_size
         screen = scene.screen
         try:

@@ -54,14 +54,14 @@ class EdgeRecord:
 USABLE = (Edge.FREE, Edge.VIA, Edge.KTO)
 
 
-def motion_key(q_a: np.ndarray, q_b: np.ndarray) -> tuple[bytes, bytes]:
+def motion_key(q_a: np.ndarray, q_b: np.ndarray) -> bytes:
     """What decides the straight line q_a → q_b [rad] of the arm's revolute joints: its start modulo 2π
-    (wrapped to [−π, π)) and its displacement, each rounded to 1e-9 rad. Two lines with the same key pass
+    (wrapped to [−π, π)) and its displacement, rounded to 1e-9 rad. Two lines with the same key pass
     through the same configurations modulo 2π, so through the same geometry (a key that differs only
     by rounding at the wrap costs a second check, never a wrong verdict)."""
-    start = np.round((np.asarray(q_a, float) + math.pi) % (2 * math.pi) - math.pi, 9) + 0.0  # no −0.0
-    step = np.round(np.asarray(q_b, float) - np.asarray(q_a, float), 9) + 0.0
-    return start.tobytes(), step.tobytes()
+    q_a = np.asarray(q_a, float)
+    v = np.concatenate([(q_a + math.pi) % (2 * math.pi) - math.pi, np.asarray(q_b, float) - q_a])
+    return (np.round(v, 9) + 0.0).tobytes()  # + 0.0: no −0.0
 
 
 class EdgeBook:
@@ -73,7 +73,7 @@ class EdgeBook:
         self.placed, self.graph = placed, graph
         self.records: dict[EdgeIndex, EdgeRecord] = {}
         self.checks = 0
-        self._verdicts: dict[tuple[bool, bytes, bytes], bool] = {}  # (coarse, *motion_key) → free
+        self._verdicts: dict[tuple[bool, bytes], bool] = {}  # (coarse, motion_key) → free
 
     def record(self, a: int, i: int, b: int, j: int) -> EdgeRecord:
         """The edge's record (a new UNKNOWN one the first time)."""
@@ -90,11 +90,12 @@ class EdgeBook:
         rec = self.record(a, i, b, j)
         if rec.state in (Edge.UNKNOWN, Edge.SCREENED) and not (coarse and rec.state is Edge.SCREENED):
             qa, qb = self.ends(a, i, b, j)
-            key = (coarse, *motion_key(qa, qb))
+            key = (coarse, motion_key(qa, qb))
             free = self._verdicts.get(key)
             if free is None:
                 self.checks += 1
-                free = self._verdicts[key] = self.placed.edge_free(qa, qb, coarse=coarse)
+                free = self._verdicts[key] = self.placed.edge_free(qa, qb, coarse=coarse,
+                                                                   screened=rec.state is Edge.SCREENED)
             if coarse:
                 rec.state = Edge.SCREENED if free else Edge.COLLIDING
             else:

@@ -118,7 +118,7 @@ def find_via(placed: PlacedScene, qa: np.ndarray, qb: np.ndarray, rng: np.random
         if placed.edge_free(qa, v, coarse=True) and placed.edge_free(v, qb, coarse=True):
             found.append((path_time([qa, v, qb], limits), v))
     for _, v in sorted(found, key=lambda f: f[0]):
-        if placed.edge_free(qa, v) and placed.edge_free(v, qb):
+        if placed.edge_free(qa, v, screened=True) and placed.edge_free(v, qb, screened=True):
             return v
     return None
 
