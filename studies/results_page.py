@@ -58,6 +58,12 @@ SNAPSHOTS = {
         "closed_form_ik", tuple((f"quality26/{code}_{i}", code) for code in ("before", "after") for i in range(10)),
         "drake-bpo bench --tasks .../5g_5o/$i.json --optimizers random sgd --spaces xyz --seeds 1 --budget 60 "
         "--workers 1 --goal-order file, with the code before closed-form IK and after it"),
+    "fast_evaluation": Snapshot(
+        "fast_evaluation",
+        tuple((f"bench_eval_final/quality_{code}_hard/{i}", code) for code in ("before", "after") for i in range(10)),
+        "studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --sets hard (drake-bpo bench "
+        "of random, sgd, tpe on BPO24 hard 0-9; seed 1; xyz; file order; 60 s CPU), the code before closed-form IK "
+        "and the landed code task by task in turn"),
     "long_random": Snapshot(
         "long_random", (("best_known/long_random", "300 s"),),
         "drake-bpo bench (random search, 300 s CPU, seed 1, xyz_rotvec, free goal order): the long runs of the "
@@ -232,13 +238,26 @@ def _polish_plot(gaps: pd.DataFrame, caption: str, path: Path) -> None:
 
 def closed_form_ik_figure(lines: list[str], data: Path) -> None:
     """The same bench before and after closed-form IK: tasks solved, mean best, evaluations in the budget."""
-    snapshot = SNAPSHOTS["closed_form_ik"]
-    lines += ["## What closed-form IK buys in a 60 s run", ""]
+    before_after_figure(lines, data, "closed_form_ik", "What closed-form IK buys in a 60 s run")
+
+
+def fast_evaluation_figure(lines: list[str], data: Path) -> None:
+    """The same bench before closed-form IK and with the landed code (closed form, collision screen, twin
+    edges): what the cheaper evaluation buys."""
+    before_after_figure(lines, data, "fast_evaluation", "What the faster evaluation buys in a 60 s run")
+
+
+def before_after_figure(lines: list[str], data: Path, name: str, title: str) -> None:
+    """A snapshot of one bench run by two codes (labels ``before``, ``after``): tasks solved, mean best and
+    evaluations in the budget over the tasks both solved, per optimizer."""
+    snapshot = SNAPSHOTS[name]
+    lines += [f"## {title}", ""]
     runs = _read(snapshot.path(data), lines)
     if runs is None:
         return
-    lines += [_provenance(runs, snapshot.made_by, "docs/data/closed_form_ik.csv")
-              + " The code before recorded no version in its runs.", ""]
+    unrecorded = bool((runs.loc[runs["label"] == "before", "code"] == "not recorded").all())
+    lines += [_provenance(runs, snapshot.made_by, f"docs/data/{name}.csv")
+              + (" The code before recorded no version in its runs." if unrecorded else ""), ""]
     ok = runs.assign(ok=_ok(runs))
     both = ok.groupby("task_id")["ok"].transform("all")
     rows = []
@@ -296,6 +315,7 @@ def write_page(page: Path, data: Path = DATA) -> Path:
              "each with its source.", ""]
     polish_figure(lines, data, page.parent / "figures")
     closed_form_ik_figure(lines, data)
+    fast_evaluation_figure(lines, data)
     best_known_figure(lines, data)
     page.parent.mkdir(parents=True, exist_ok=True)
     page.write_text("\n".join(lines).rstrip() + "\n")

@@ -50,10 +50,10 @@ def test_the_results_page_is_what_the_script_makes_of_the_csvs(tmp_path):
 def test_every_figure_of_the_results_page_states_its_code_robot_and_date():
     text = (ROOT / "docs" / "results.md").read_text()
     figures = text.split("\n## ")[1:]
-    assert len(figures) == 3
-    for figure in figures[:2]:
+    assert len(figures) == 4
+    for figure in figures[:3]:
         assert "Code `" in figure and "robot: the bundled modular robot" in figure and "runs finished 2026-" in figure
-    best_known = figures[2]
+    best_known = figures[3]
     rows = [l for l in best_known.splitlines() if l.startswith("| ") and "---" not in l][1:]
     assert len(rows) == len(pd.read_csv(ROOT / "studies" / "best_known.csv"))
     assert all(l.split(" | ")[-2].startswith("`") for l in rows)  # the code column
@@ -71,6 +71,7 @@ def test_the_results_page_says_which_csv_is_missing(tmp_path):
     text = page.read_text()
     assert f"*Not generated: `{empty / 'polish.csv'}` is missing" in text
     assert f"*Not generated: `{empty / 'closed_form_ik.csv'}` is missing" in text
+    assert f"*Not generated: `{empty / 'fast_evaluation.csv'}` is missing" in text
     assert "## The best known" in text and "| 5g_5o/9 |" in text  # studies/best_known.csv is in the repository
 
 
