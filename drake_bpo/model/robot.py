@@ -473,6 +473,12 @@ def compute_reach(robot: Robot, samples: int = 4000, seed: int = 0) -> Reach:
     return Reach(center, best(tcp), wrist_reach, float(from_base), p_TW)
 
 
+def wrap_angle(x: np.ndarray | float) -> np.ndarray:
+    """Angles [rad] (any shape) wrapped to [−π, π): a revolute joint's value modulo 2π, or the shortest
+    signed turn of a joint difference."""
+    return (np.asarray(x, float) + math.pi) % (2 * math.pi) - math.pi
+
+
 def one_turn(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The part of each joint's range [lower, upper] [rad] that samples need: at most one turn, from
     max(lower, -π) on (so a range of ±2π or unlimited gives [-π, π], a range [0.8, 5.5] all of it)."""

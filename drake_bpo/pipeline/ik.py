@@ -48,7 +48,7 @@ from pydrake.systems.framework import Context
 
 from drake_bpo.pipeline.analytic_ik import ClosedFormArm, closed_form
 from drake_bpo.errors import check_ranges
-from drake_bpo.model.robot import one_turn
+from drake_bpo.model.robot import one_turn, wrap_angle
 from drake_bpo.geometry.scene import PlacedScene, Scene
 from drake_bpo.model.task import Goal
 
@@ -248,8 +248,12 @@ def shift_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndar
 
 def angular_distance(a: np.ndarray, b: np.ndarray) -> float:
     """The largest joint difference between a and b modulo 2π [rad]."""
-    d = np.abs((a - b + math.pi) % TWO_PI - math.pi)
-    return float(d.max())
+    return float(np.abs(wrap_angle(np.asarray(a) - b)).max())
+
+
+def angular_distances(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """:func:`angular_distance` of every row of A (m, n) to every row of B (k, n) [rad], shape (m, k)."""
+    return np.abs(wrap_angle(np.asarray(A)[:, None, :] - np.asarray(B)[None, :, :])).max(axis=2)
 
 
 def fixed_starts(count: int, lower: np.ndarray, upper: np.ndarray) -> list[np.ndarray]:
@@ -561,7 +565,7 @@ class GoalIK:
         Q = self.canonical(self.closed_form.candidates(X_BG))
         Q = Q[np.all((Q >= self._lower) & (Q <= self._upper), axis=1)]
         ok = prog.accepts_all(placed, Q)
-        same = np.abs((Q[:, None, :] - Q[None, :, :] + math.pi) % TWO_PI - math.pi).max(axis=2) < SAME_POSTURE
+        same = angular_distances(Q, Q) < SAME_POSTURE
         kept: list[int] = []
         for k in range(len(Q)):  # in eaik's order, as angular_distance pair by pair
             if ok[k] and not any(same[k, j] for j in kept):

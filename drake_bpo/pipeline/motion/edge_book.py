@@ -17,11 +17,11 @@ the coarse checks and 13% of the full ones were such twins).
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from drake_bpo.model.robot import wrap_angle
 from drake_bpo.pipeline.motion.segments import Piece
 from drake_bpo.pipeline.motion.tour_graph import TourGraph, edge_key
 from drake_bpo.geometry.scene import PlacedScene
@@ -60,7 +60,7 @@ def motion_key(q_a: np.ndarray, q_b: np.ndarray) -> bytes:
     through the same configurations modulo 2π, so through the same geometry (a key that differs only
     by rounding at the wrap costs a second check, never a wrong verdict)."""
     q_a = np.asarray(q_a, float)
-    v = np.concatenate([(q_a + math.pi) % (2 * math.pi) - math.pi, np.asarray(q_b, float) - q_a])
+    v = np.concatenate([wrap_angle(q_a), np.asarray(q_b, float) - q_a])
     return (np.round(v, 9) + 0.0).tobytes()  # + 0.0: no −0.0
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_bpo.model.robot import Limits
+from drake_bpo.model.robot import Limits, wrap_angle
 from drake_bpo.pipeline.timing import straight_line_times
 
 TWO_PI = 2.0 * math.pi
@@ -287,7 +287,7 @@ def posture_nodes(solutions: list[list[np.ndarray]], limits: Limits) -> list[lis
         for j, other in enumerate(solutions):
             if j != i:
                 O = np.array(other)
-                d = np.abs((O[None, :, :] - S[:, None, :] + math.pi) % TWO_PI - math.pi).max(axis=2)
+                d = np.abs(wrap_angle(O[None, :, :] - S[:, None, :])).max(axis=2)
                 refs.append(O[np.argmin(d, axis=1)])  # per posture of goal i, its nearest of goal j
         R = np.stack(refs, axis=1)  # (m, r, n)
         k = np.round((R - S[:, None, :]) / TWO_PI)  # turns toward each ref
