@@ -61,16 +61,21 @@ def _agree_on_edges(scene: Scene, X_WB: RigidTransform, seed: int = 1, count: in
     return verdicts
 
 
-@pytest.mark.parametrize("kind, seed", [("simple", 0), ("hard", 1)])
-def test_the_screen_decides_as_the_checker_on_generated_tasks(kind, seed):
+#: The tests that every query decides some configurations, with and without the distance bounds
+#: in front (with them, the bounds clear most of what the outer query would).
+BRANCHES = {False: ("outer", "inner", "checker"), True: ("certified", "inner", "checker")}
+
+
+@pytest.mark.parametrize("kind, seed, bounds", [("simple", 0, False), ("hard", 1, False), ("hard", 1, True)])
+def test_the_screen_decides_as_the_checker_on_generated_tasks(kind, seed, bounds):
     task = task_from_dict(generate_task(kind, seed))
-    scene = Scene(task, options=SceneOptions(margin=0.012))
+    scene = Scene(task, options=SceneOptions(margin=0.012, bounds=bounds))
     assert scene.screen is not None
     assert scene.screen.robot_growth == pytest.approx(0.006) and scene.screen.obstacle_growth == pytest.approx(0.006)
     X_WB = RigidTransform(np.mean(task.base.position_bounds(), axis=0))
     counts = _agree_on_configurations(scene, X_WB, seed)
     # every branch was taken: cleared by the outer query, rejected by the inner, decided by the checker
-    assert all(counts[k] > 0 for k in ("outer", "inner", "checker")), counts
+    assert all(counts[k] > 0 for k in BRANCHES[bounds]), counts
     verdicts = _agree_on_edges(scene, X_WB, seed)
     assert 0 < sum(verdicts) < len(verdicts)
 
@@ -78,26 +83,27 @@ def test_the_screen_decides_as_the_checker_on_generated_tasks(kind, seed):
 @needs_bpo24
 def test_the_screen_decides_as_the_checker_on_a_bpo24_hard_task():
     task = load_task(HARD_0)
-    scene = Scene(task, options=SceneOptions(margin=0.012))
+    scene = Scene(task, options=SceneOptions(margin=0.012, bounds=False))
     X_WB = RigidTransform(np.mean(task.base.position_bounds(), axis=0))
     counts = _agree_on_configurations(scene, X_WB)
-    assert all(counts[k] > 0 for k in ("outer", "inner", "checker")), counts
+    assert all(counts[k] > 0 for k in BRANCHES[False]), counts
     _agree_on_edges(scene, X_WB)
 
 
-def test_a_placed_scene_answers_the_same_with_and_without_the_screen():
+def test_a_placed_scene_answers_the_same_with_and_without_the_screen_and_the_bounds():
     task = task_from_dict(generate_task("hard", 2))
-    on, off = (Scene(task, options=SceneOptions(margin=0.012, screen=s)) for s in (True, False))
-    assert on.screen is not None and off.screen is None
+    on, queries, off = (Scene(task, options=SceneOptions(margin=0.012, screen=s, bounds=b))
+                        for s, b in ((True, True), (True, False), (False, False)))
+    assert on.screen.certificate is not None and queries.screen.certificate is None and off.screen is None
     X_WB = RigidTransform(np.mean(task.base.position_bounds(), axis=0))
-    p_on, p_off = on.at(X_WB), off.at(X_WB)
+    placed = [scene.at(X_WB) for scene in (on, queries, off)]
     rng = np.random.default_rng(5)
     qs = _configurations(on, rng, 120)
     for q in qs:
-        assert p_on.collision_free(q) == p_off.collision_free(q)
+        assert len({p.collision_free(q) for p in placed}) == 1
     for a, b in zip(qs[:60], qs[60:]):
         for coarse in (True, False):
-            assert p_on.edge_free(a, b, coarse=coarse) == p_off.edge_free(a, b, coarse=coarse)
+            assert len({p.edge_free(a, b, coarse=coarse) for p in placed}) == 1
 
 
 def test_a_grown_shape_holds_the_minkowski_sum():
@@ -141,8 +147,8 @@ from tests.test_mesh_distance import pipe_task, setup  # noqa: E402,F401  (the p
 def test_the_screen_decides_as_the_checker_next_to_a_mesh_obstacle(setup):  # noqa: F811
     """A half pipe around the upper arm, 15 mm off, registered as convex pieces: the outer query grows
     each piece's hull by a cube."""
-    scene = Scene(pipe_task(setup), options=SceneOptions(margin=0.012), fixed_base=RigidTransform())
+    scene = Scene(pipe_task(setup), options=SceneOptions(margin=0.012, bounds=False), fixed_base=RigidTransform())
     assert scene.screen is not None and scene.mesh_pieces
     counts = _agree_on_configurations(scene, RigidTransform(), count=300)
-    assert all(counts[k] > 0 for k in ("outer", "inner", "checker")), counts
+    assert all(counts[k] > 0 for k in BRANCHES[False]), counts
     _agree_on_edges(scene, RigidTransform(), count=80)

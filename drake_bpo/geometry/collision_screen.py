@@ -14,6 +14,9 @@ query (``QueryObject.HasCollisions``) costs 10–20 µs. The screen asks two of 
   means every pair is farther apart than its padding, so the checker says "free" for certain.
 
 Only a configuration between the two (closer than the padding, not touching) goes to the checker.
+Before both, where the scene allows it, a compiled batch of distance lower bounds
+(:mod:`drake_bpo.geometry.distance_bounds`, ~2.5 µs a configuration) certifies most configurations
+free, and many colliding ones colliding: only those it cannot certify reach the boolean queries.
 The verdict is the checker's, configuration by configuration; the screen only skips signed distances
 whose outcome is already known. It is used when it can be exact: every proximity shape can be grown,
 the checker's collision filters equal SceneGraph's, and the scene holds at most
@@ -35,6 +38,8 @@ import numpy as np
 from pydrake.geometry import (Box, Capsule, CollisionFilterDeclaration, Convex, Cylinder, GeometrySet, Mesh, Role,
                               Sphere)
 from pydrake.planning import SceneGraphCollisionChecker
+
+from drake_bpo.geometry.distance_bounds import FreeCertificate
 
 #: Scenes with more proximity geometries than this are decided by the checker alone.
 MAX_SCREEN_GEOMETRIES = 400
@@ -90,12 +95,14 @@ class CollisionScreen:
     Attributes:
         checker: the scene's collision checker, which decides what the screen cannot.
         robot_growth, obstacle_growth: how much [m] the outer context grows robot and world geometry.
-        queries: counts of configurations decided by each query ("outer", "inner", "checker").
+        certificate: the distance bounds tried before both queries, or None.
+        queries: counts of configurations decided by each test ("certified", "outer", "inner", "checker").
     """
 
     def __init__(self, diagram, plant, scene_graph, checker: SceneGraphCollisionChecker,
-                 robot_growth: float, obstacle_growth: float, grown: dict):
-        self.checker, self.plant = checker, plant
+                 robot_growth: float, obstacle_growth: float, grown: dict,
+                 certificate: FreeCertificate | None = None):
+        self.checker, self.plant, self.certificate = checker, plant, certificate
         self.robot_growth, self.obstacle_growth = robot_growth, obstacle_growth
         self._port = scene_graph.get_query_output_port()
         self._inner = diagram.CreateDefaultContext()
@@ -107,7 +114,7 @@ class CollisionScreen:
         source = plant.get_source_id()
         for gid, shape in grown.items():
             scene_graph.ChangeShape(self._sg_outer, source, gid, shape)
-        self.queries = {"outer": 0, "inner": 0, "checker": 0}
+        self.queries = {"certified": 0, "outer": 0, "inner": 0, "checker": 0}
 
     def _restore_filters(self, scene_graph, ids: list, world_ids: list) -> bool:
         """A changed shape loses its collision filters in the context: declare the model's again;
@@ -131,6 +138,15 @@ class CollisionScreen:
     def config_free(self, q_full: np.ndarray) -> bool:
         """The checker's ``CheckConfigCollisionFree(q_full)``, screened. Raises RuntimeError where the
         checker would (a query FCL cannot answer)."""
+        if self.certificate is not None:
+            verdict = self.certificate.verdicts(q_full)[0]
+            if verdict != 0:
+                self.queries["certified"] += 1
+                return bool(verdict > 0)
+        return self._queried(q_full)
+
+    def _queried(self, q_full: np.ndarray) -> bool:
+        """:meth:`config_free` by the outer query, then the inner one and the checker."""
         try:
             self.plant.SetPositions(self._p_outer, q_full)
             if not self._port.Eval(self._sg_outer).HasCollisions():
@@ -163,20 +179,30 @@ class CollisionScreen:
         ends = [b_full, a_full]
         if known_free is not None:
             ends = [q for q in ends if q.tobytes() not in known_free]
-        for q in ends:
-            if not self.config_free(q):
+        if n >= 2:
+            k = np.asarray(bisection_order(n)[2:], float)
+            samples = a_full[None, :] + (k / n)[:, None] * (b_full - a_full)[None, :]
+        else:
+            samples = np.zeros((0, len(a_full)))
+        certified = np.zeros(len(ends) + len(samples), dtype=np.int8)
+        if self.certificate is not None and len(certified):  # one batch: the ends and every sample between
+            certified = self.certificate.verdicts(np.vstack([*ends, samples]) if ends else samples, stop=True)
+            if (certified < 0).any():  # a sample collides for certain: so does the edge
+                self.queries["certified"] += 1
+                return False
+            self.queries["certified"] += int(certified.sum())
+        for q, free in zip(ends, certified):
+            if not free and not self._queried(q):
                 return False
             if known_free is not None:
                 known_free.add(q.tobytes())
-        if n < 2:
-            return True
-        k = np.asarray(bisection_order(n)[2:], float)
-        samples = a_full[None, :] + (k / n)[:, None] * (b_full - a_full)[None, :]
         set_outer, outer, port = self.plant.SetPositions, self._p_outer, self._port
         sg_outer, outer_free = self._sg_outer, 0
         try:
-            for q in samples:  # the outer query inline: it decides ~85% of the samples of a tour's edges
-                try:
+            for q, free in zip(samples, certified[len(ends):]):
+                if free:
+                    continue
+                try:  # the outer query inline: it decides most of what the certificate leaves
                     set_outer(outer, q)
                     if not port.Eval(sg_outer).HasCollisions():
                         outer_free += 1
@@ -189,10 +215,10 @@ class CollisionScreen:
             self.queries["outer"] += outer_free
         return True
 
-
-def collision_screen(diagram, plant, scene_graph, checker: SceneGraphCollisionChecker) -> CollisionScreen | None:
+def collision_screen(diagram, plant, scene_graph, checker: SceneGraphCollisionChecker,
+                     certificate: FreeCertificate | None = None) -> CollisionScreen | None:
     """The scene's collision screen, or None where it could not reproduce the checker's verdicts
-    exactly (see the module doc)."""
+    exactly (see the module doc); ``certificate`` (the scene's distance bounds) goes before its queries."""
     model = scene_graph.model_inspector()
     ids = list(model.GetAllGeometryIds(Role.kProximity))
     if len(ids) > MAX_SCREEN_GEOMETRIES:
@@ -226,7 +252,7 @@ def collision_screen(diagram, plant, scene_graph, checker: SceneGraphCollisionCh
             return None
         if r > 0:
             grown[g] = shape
-    screen = CollisionScreen(diagram, plant, scene_graph, checker, robot_growth, obstacle_growth, grown)
+    screen = CollisionScreen(diagram, plant, scene_graph, checker, robot_growth, obstacle_growth, grown, certificate)
     if not screen._restore_filters(scene_graph, ids, world_ids):
         return None
     return screen

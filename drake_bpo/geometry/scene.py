@@ -45,6 +45,7 @@ from pydrake.systems.framework import Context
 
 from drake_bpo.errors import check_ranges
 from drake_bpo.geometry.collision_screen import CollisionScreen, collision_screen
+from drake_bpo.geometry.distance_bounds import free_certificate
 from drake_bpo.geometry.mesh_distance import MeshDistance
 from drake_bpo.geometry.meshes import convex_pieces
 from drake_bpo.model.robot import Limits, RobotDescription, RobotInPlant, add_robot, limits_of, robot_spec
@@ -87,6 +88,9 @@ class SceneOptions:
             checker's verdict, and by the checker's signed distances only where they do not
             (:mod:`drake_bpo.geometry.collision_screen`: the same verdicts, 2-5x fewer microseconds per
             configuration). False: the checker decides every configuration (the validator's scene).
+        bounds: with the screen, certify configurations free first by distance lower bounds between
+            enclosing capsules and boxes, compiled (:mod:`drake_bpo.geometry.distance_bounds`: the
+            same verdicts, ~2.5 µs a configuration against the screen's 10–25 µs).
     """
 
     edge_step_size: float = 0.05
@@ -95,6 +99,7 @@ class SceneOptions:
     cull_margin: float = 0.5
     exact_meshes: bool = False
     screen: bool = True
+    bounds: bool = True
 
     def __post_init__(self) -> None:
         check_ranges(self, positive=("edge_step_size",))
@@ -165,6 +170,7 @@ class Scene:
             self._prismatic.append(j)
             parent = body.body_frame()
         self._ball = plant.AddJoint(BallRpyJoint("base_rot_joint", parent, bodies[3].body_frame()))
+        self._base_body = bodies[3]  # V: the robot's base B is welded to it
         self.robot: RobotInPlant = add_robot(plant, self.spec, bodies[3].body_frame())
         self.scene_graph = builder.scene_graph()
         self.robot_radius = robot_radius(plant, self.robot, self.scene_graph.model_inspector())
@@ -273,7 +279,11 @@ class Scene:
         or could not reproduce the checker's verdicts (:func:`collision_screen`)."""
         if not self.options.screen:
             return None
-        return collision_screen(self.diagram, self.plant, self.scene_graph, self.checker)
+        certificate = None
+        if self.options.bounds:
+            certificate = free_certificate(self.plant, self.scene_graph, self.checker, self.robot.joints,
+                                           self._base_body, self.base_q_index, self.arm_q_index)
+        return collision_screen(self.diagram, self.plant, self.scene_graph, self.checker, certificate)
 
     def minimum_distance_constraint(self, bound: float, influence: float) -> MinimumDistanceLowerBoundConstraint:
         """MinimumDistanceLowerBoundConstraint(bound [m], influence offset [m]) over q_full, evaluated in
