@@ -60,6 +60,9 @@ def test_each_bound_is_below_the_distance_and_close_to_it():
         if d > 1e-4:  # apart: the bound is below the distance, within the search's tolerance
             lower = kernel._segment_box_lower(a, b, c, R, h) - r
             assert d - 1e-5 <= lower <= d + 1e-12, (lower, d)
+            for clear, touch in ((d / 2 + r, -np.inf), (np.inf, d + 2 * r)):  # the early returns
+                early, upper = kernel._segment_box(a, b, c, R, h, clear, touch)
+                assert early - r <= d + 1e-12 <= upper - r + 2e-12
             assert lower <= _fcl_distance(capsule, box) + 1e-7
             gaps["segment–box"].append(d - lower)
         c2, R3, h2 = _random_box(rng)
@@ -106,7 +109,8 @@ def test_the_enclosing_shapes_hold_their_shapes():
 
 def _certified_are_free(scene: Scene, X_WB: RigidTransform, seed: int = 0, count: int = 800) -> tuple[int, int]:
     """Uniform configurations and the free ones jittered (near contact): every one the certificate
-    calls free is free by the checker. Returns (certified, free)."""
+    calls free is free by the checker, every one it calls colliding collides by the checker.
+    Returns (certified free, free by the checker)."""
     certificate, checker, placed = scene.screen.certificate, scene.checker, scene.at(X_WB)
     assert certificate is not None
     rng = np.random.default_rng(seed)
@@ -114,10 +118,14 @@ def _certified_are_free(scene: Scene, X_WB: RigidTransform, seed: int = 0, count
     free0 = np.array([checker.CheckConfigCollisionFree(placed.full_q(q)) for q in qs])
     qs = np.vstack([qs, np.repeat(qs[free0], 3, axis=0) + rng.normal(0.0, 0.05, (3 * int(free0.sum()), scene.num_joints))])
     full = np.array([placed.full_q(q) for q in qs])
-    certified = certificate.free(full)
+    verdicts = certificate.verdicts(full)
+    certified = verdicts == 1
     free = np.array([checker.CheckConfigCollisionFree(q) for q in full])
     wrong = np.nonzero(certified & ~free)[0]
     assert len(wrong) == 0, qs[wrong[:3]]
+    wrong = np.nonzero((verdicts == -1) & free)[0]
+    assert len(wrong) == 0, qs[wrong[:3]]
+    assert np.array_equal(certified, certificate.free(full))
     return int(certified.sum()), int(free.sum())
 
 
@@ -125,8 +133,14 @@ def _certified_are_free(scene: Scene, X_WB: RigidTransform, seed: int = 0, count
 def test_what_the_bounds_certify_is_free_on_generated_tasks(kind, seed, margin):
     task = task_from_dict(generate_task(kind, seed))
     scene = Scene(task, options=SceneOptions(margin=margin))
-    certified, free = _certified_are_free(scene, RigidTransform(np.mean(task.base.position_bounds(), axis=0)), seed)
+    X_WB = RigidTransform(np.mean(task.base.position_bounds(), axis=0))
+    certified, free = _certified_are_free(scene, X_WB, seed)
     assert certified >= 0.5 * free, (certified, free)
+    # and it certifies collisions too: a uniform configuration of a hard task often collides
+    placed = scene.at(X_WB)
+    qs = _configurations(scene, np.random.default_rng(seed), 300)
+    colliding = scene.screen.certificate.verdicts(np.array([placed.full_q(q) for q in qs])) == -1
+    assert kind == "simple" or colliding.sum() > 0
 
 
 @needs_bpo24
@@ -158,3 +172,17 @@ def test_the_bounds_move_with_the_base_and_stand_aside_where_they_do_not_apply()
     # an arm described by a part of its joints: other joints would move geometry the bounds cannot place
     assert free_certificate(scene.plant, scene.scene_graph, scene.checker, scene.robot.joints[:5],
                             scene.plant.GetBodyByName("base_rot"), scene.base_q_index, scene.arm_q_index[:5]) is None
+
+
+def test_what_the_bounds_certify_is_free_for_ur10s_mesh_links():
+    """UR10's links are meshes (their convex hulls in a capsule along the principal axis)."""
+    from drake_bpo.model.urdf_robot import example_robots, load_robot
+
+    robots = example_robots()
+    if robots is None:
+        pytest.skip("example-robot-data is not installed (the optional test dependency: pip install -e '.[robots]')")
+    ur10 = load_robot(robots / "ur_description/urdf/ur10_robot.urdf")
+    task = task_from_dict(generate_task("hard", 4))
+    scene = Scene(task, ur10, SceneOptions(margin=0.012))
+    certified, free = _certified_are_free(scene, RigidTransform(np.mean(task.base.position_bounds(), axis=0)), count=400)
+    assert certified >= 0.3 * free, (certified, free)

@@ -343,3 +343,41 @@ def test_the_rescue_leaves_tours_the_cascade_finds_unchanged(task66_solvers):
     assert a.success and b.success and a.motion_methods == b.motion_methods
     assert abs(a.cost - 11.50) < 1e-9 and a.cost == b.cost
     np.testing.assert_array_equal(a.trajectory.q, b.trajectory.q)
+
+
+def _held_karp_reference(D: np.ndarray) -> tuple[int, ...]:
+    """Held–Karp in plain Python, the loop order and strict comparisons of the compiled kernel."""
+    n = len(D)
+    full = 1 << (n - 1)
+    best = np.full((full, n), np.inf)
+    parent = np.full((full, n), -1, dtype=int)
+    for j in range(1, n):
+        best[1 << (j - 1), j] = D[0, j]
+    for S in range(1, full):
+        for j in range(1, n):
+            if not S & (1 << (j - 1)) or not np.isfinite(best[S, j]):
+                continue
+            for k in range(1, n):
+                kb = 1 << (k - 1)
+                if not S & kb and best[S, j] + D[j, k] < best[S | kb, k]:
+                    best[S | kb, k], parent[S | kb, k] = best[S, j] + D[j, k], j
+    S, j = full - 1, int(np.argmin(best[full - 1, 1:] + D[1:, 0])) + 1
+    tour = []
+    while j > 0:
+        tour.append(j)
+        S, j = S & ~(1 << (j - 1)), parent[S, j]
+    return (0, *reversed(tour))
+
+
+def test_held_karp_breaks_ties_as_the_plain_dynamic_programme():
+    """The compiled kernel chooses the same tour, ties included (integer costs tie often; an
+    infinite cost is a blocked goal pair)."""
+    rng = np.random.default_rng(11)
+    for n in (4, 6, 8, 10):
+        for _ in range(6):
+            D = rng.integers(1, 4, (n, n)).astype(float)
+            D = np.minimum(D, D.T)
+            D[rng.random((n, n)) < 0.1] = np.inf
+            D = np.minimum(D, D.T)
+            np.fill_diagonal(D, 0.0)
+            assert held_karp_order(D) == _held_karp_reference(D)

@@ -28,16 +28,16 @@ def _point_box(x0, x1, x2, c, R, h):
 @njit(cache=True)
 def _segment_box_lower(a, b, c, R, h):
     """A lower bound [m] on the distance from the segment a→b to the box (see :func:`_segment_box`)."""
-    return _segment_box(a, b, c, R, h)[0]
+    return _segment_box(a, b, c, R, h, math.inf, -math.inf)[0]
 
 
 @njit(cache=True)
-def _segment_box(a, b, c, R, h):
-    """(lower, upper) bounds [m] on the distance from the segment a→b to the box: the point–box
-    distance is convex along the segment; golden-section search brackets its minimum, and the
-    segment's length (the distance's Lipschitz constant in the segment parameter) times the bracket
-    bounds the rest from below; the least distance met is a distance of a point of the segment,
-    so bounds it from above."""
+def _segment_box(a, b, c, R, h, clear, touch):
+    """(lower, upper) bounds [m] on the distance from the segment a→b to the box. The point–box
+    distance f is convex along the segment; golden-section search keeps its minimiser in the bracket
+    [lo, hi], so any f(x) there less the segment's length (f's Lipschitz constant in the segment
+    parameter) times the bracket bounds the minimum from below; the least f met bounds it from above.
+    Returns early once the lower bound exceeds ``clear`` or the upper one falls below ``touch``."""
     e0, e1, e2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     length = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     lo, hi = 0.0, 1.0
@@ -45,7 +45,11 @@ def _segment_box(a, b, c, R, h):
     x2 = lo + _GOLD * (hi - lo)
     f1 = _point_box(a[0] + e0 * x1, a[1] + e1 * x1, a[2] + e2 * x1, c, R, h)
     f2 = _point_box(a[0] + e0 * x2, a[1] + e1 * x2, a[2] + e2 * x2, c, R, h)
+    best = min(f1, f2, _point_box(a[0], a[1], a[2], c, R, h), _point_box(b[0], b[1], b[2], c, R, h))
+    lower = max(max(f1, f2) - length * (hi - lo), 0.0)
     for _ in range(_ITERATIONS):
+        if lower > clear or best < touch:
+            break
         if f1 < f2:
             hi, x2, f2 = x2, x1, f1
             x1 = hi - _GOLD * (hi - lo)
@@ -54,8 +58,9 @@ def _segment_box(a, b, c, R, h):
             lo, x1, f1 = x1, x2, f2
             x2 = lo + _GOLD * (hi - lo)
             f2 = _point_box(a[0] + e0 * x2, a[1] + e1 * x2, a[2] + e2 * x2, c, R, h)
-    best = min(f1, f2, _point_box(a[0], a[1], a[2], c, R, h), _point_box(b[0], b[1], b[2], c, R, h))
-    return max(best - length * (hi - lo), 0.0), best
+        best = min(best, f1, f2)
+        lower = max(lower, max(f1, f2) - length * (hi - lo))
+    return lower, best
 
 
 @njit(cache=True)
@@ -130,11 +135,11 @@ def _box_box_lower(c1, R1, h1, c2, R2, h2):
 
 @njit(cache=True)
 def certify_free(Q, W, P, link, is_box, exact, a0, b0, rad, R0, half, fixed_a, fixed_b, fixed_R,
-                 pair_i, pair_j, pair_pad, tol, stop, out):
+                 pair_i, pair_j, pair_pad, tol, tol_colliding, stop, out):
     """out[n] = 1 when configuration Q[n] (arm joints [rad]) is certified free: every pair
     (pair_i[p], pair_j[p]) of geometries farther apart than pair_pad[p] + tol [m]; −1 when it is
     certified colliding: a pair of geometries that are their shapes exactly (``exact``: a sphere or
-    capsule of the robot, a box obstacle) closer than pair_pad[p] − tol; 0 when neither. With
+    capsule of the robot, a box obstacle) closer than pair_pad[p] − tol_colliding; 0 when neither. With
     ``stop``, the configurations after the first certified colliding one are left at 0 (an edge's
     verdict is then known).
 
@@ -194,7 +199,8 @@ def certify_free(Q, W, P, link, is_box, exact, a0, b0, rad, R0, half, fixed_a, f
             i, j = pair_i[p], pair_j[p]
             bound = pair_pad[p] + tol
             d0, d1, d2 = M[i, 0] - M[j, 0], M[i, 1] - M[j, 1], M[i, 2] - M[j, 2]
-            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - H[i] - H[j] > bound:
+            reach = bound + H[i] + H[j]  # > 0: the bounding spheres are farther apart than the bound
+            if d0 * d0 + d1 * d1 + d2 * d2 > reach * reach:
                 continue
             upper = math.inf  # an upper bound of the pair's distance, where the shapes are exact
             if not is_box[j]:  # capsule–capsule, exact
@@ -205,17 +211,18 @@ def certify_free(Q, W, P, link, is_box, exact, a0, b0, rad, R0, half, fixed_a, f
             elif not is_box[i]:  # capsule–box
                 if _point_box(M[i, 0], M[i, 1], M[i, 2], A[j], Rg[j], half[j]) - H[i] > bound:
                     continue  # the capsule lies within H of its midpoint
-                lower, best = _segment_box(A[i], B[i], A[j], Rg[j], half[j])
+                touch = pair_pad[p] - tol_colliding + rad[i] if exact[i] and exact[j] else -math.inf
+                lower, best = _segment_box(A[i], B[i], A[j], Rg[j], half[j], bound + rad[i], touch)
                 if lower - rad[i] > bound:
                     continue
                 upper = best - rad[i]
             else:  # box–box: the separating axes, else box i's enclosing capsule against box j
                 if _box_box_lower(A[i], Rg[i], half[i], A[j], Rg[j], half[j]) > bound:
                     continue
-                if _capsule_of_box_lower(A[i], B[i], rad[i], A[j], Rg[j], half[j]) > bound:
+                if _capsule_of_box_lower(A[i], B[i], rad[i], A[j], Rg[j], half[j], bound) > bound:
                     continue
             verdict = 0
-            if exact[i] and exact[j] and upper < pair_pad[p] - tol:
+            if exact[i] and exact[j] and upper < pair_pad[p] - tol_colliding:
                 verdict = -1
                 break
         out[n] = verdict
@@ -224,11 +231,11 @@ def certify_free(Q, W, P, link, is_box, exact, a0, b0, rad, R0, half, fixed_a, f
 
 
 @njit(cache=True)
-def _capsule_of_box_lower(center, tip, r, c, R, h):
+def _capsule_of_box_lower(center, tip, r, c, R, h, clear):
     """A lower bound [m] on the distance from a box (its enclosing capsule: the segment from
-    2·center − tip to tip, radius r) to the box (c, R, h)."""
+    2·center − tip to tip, radius r) to the box (c, R, h); early once above ``clear``."""
     a = 2.0 * center - tip
-    return _segment_box_lower(a, tip, c, R, h) - r
+    return _segment_box(a, tip, c, R, h, clear + r, -math.inf)[0] - r
 
 
 @njit(cache=True, inline="always")

@@ -1,28 +1,36 @@
-"""Lower bounds on the robot's distances: configurations certified free in a compiled batch.
+"""Distance bounds: configurations certified free (or colliding) in a compiled batch.
 
 The collision screen (:mod:`drake_bpo.geometry.collision_screen`) decides a configuration in 10–25 µs,
 nearly all of it SceneGraph's boolean query over every shape. Most configurations an evaluation
 checks are far from colliding, and a cheaper, coarser test settles them: this module bounds every
 checked pair's distance from below and certifies a configuration free when each bound exceeds the
-pair's padding (the checker says "colliding" only when a pair is closer than its padding, so a
-certified configuration is one the checker calls free).
+pair's padding by :data:`TOLERANCE` (the checker says "colliding" only when a pair is closer than its
+padding, so a certified configuration is one the checker calls free).
 
 The bounds come from enclosing shapes, so they can only under-estimate a distance:
 
-* every robot geometry is replaced by a capsule that holds it (a sphere is a capsule of length 0, a
-  capsule itself, a cylinder's capsule, a box's capsule along its longest axis, a convex hull's along
-  its principal axis), placed by the product of exponentials of the arm's revolute joints;
+* every robot geometry but a box is replaced by a capsule that holds it (a sphere is a capsule of
+  length 0, a capsule itself, a cylinder's capsule, a convex hull's along its principal axis); a box
+  stays a box and keeps the capsule along its longest axis too; all placed by the product of
+  exponentials of the arm's revolute joints (frame V, the virtual base's last body, at q = 0);
 * every obstacle (a geometry on the world) by an oriented box that holds it (a box itself, the box of
-  a sphere, cylinder or capsule, the box of a convex hull's vertices in its frame);
+  a sphere, cylinder or capsule, the box of a convex hull's vertices in its frame), moved into V once
+  per base pose;
 * capsule–capsule distances are exact (segment–segment); capsule–box distances are bounded from below
   by a golden-section search of the convex point–box distance along the segment, less its Lipschitz
-  constant (the segment's length) times the final bracket; a bounding-sphere test prunes far pairs first.
+  constant (the segment's length) times the final bracket; box–box by the larger of the separating
+  axes' gaps and the first box's capsule against the second; a bounding-sphere test prunes far pairs.
 
-A configuration not certified is not called colliding: it goes on to the screen's queries. The verdict
-stays the checker's; only its cost changes. :func:`free_certificate` builds the certificate of a scene
-or returns None where it does not apply (a joint that is not an arm joint or the virtual base's, an
-arm joint that is not revolute, a shape it cannot enclose). The kernel is compiled by numba on first
-use and cached on disk (a few seconds once per machine).
+Where both shapes of a pair are exact (a robot sphere or capsule, a box obstacle), the same search
+bounds the distance from above too: a pair closer than its padding less :data:`COLLISION_TOLERANCE`
+certifies the configuration colliding. A configuration certified neither way goes on to the screen's
+queries. The verdict stays the checker's; only its cost changes.
+
+:func:`free_certificate` builds the certificate of a scene, or returns None where it does not apply:
+an arm joint that is not revolute, another joint than the base's and the arm's, geometry on a
+virtual base body, a shape it cannot enclose (an ellipsoid, a half space). The kernel
+(:mod:`drake_bpo.geometry._distance_kernel`) is compiled by numba on first use and cached on disk
+(~7 s once per machine; :func:`warm_up` loads it before a run's budget starts).
 """
 
 from __future__ import annotations
@@ -31,8 +39,12 @@ import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Role, Sphere
 from pydrake.multibody.tree import RevoluteJoint
 
-#: Slack [m] a bound must exceed the padding by: FCL's distances are exact to about 1e-6 m.
+#: Slack [m] a lower bound must exceed the padding by to certify a pair free. Drake's distances are
+#: exact or over-estimate (GJK converges from above; measured: up to 4e-6 m for capsule–box).
 TOLERANCE = 1e-5
+#: Slack [m] an exact pair's distance must stay below the padding by to certify it colliding: ten
+#: times the largest over-estimate measured, with TOLERANCE's margin again.
+COLLISION_TOLERANCE = 1e-4
 
 
 def _enclosing_capsule(shape) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -136,7 +148,8 @@ class FreeCertificate:
         out = np.zeros(len(Q), dtype=np.int8)
         g = self._g
         _kernel()(Q, self._W, self._P, g["link"], g["is_box"], g["exact"], g["a0"], g["b0"], g["rad"], g["R0"],
-                  g["half"], fixed_a, fixed_b, fixed_R, self._pairs[0], self._pairs[1], self._pairs[2], TOLERANCE, stop, out)
+                  g["half"], fixed_a, fixed_b, fixed_R, self._pairs[0], self._pairs[1], self._pairs[2],
+                  TOLERANCE, COLLISION_TOLERANCE, stop, out)
         return out
 
     def free(self, samples_full: np.ndarray) -> np.ndarray:
@@ -161,6 +174,10 @@ def free_certificate(plant, scene_graph, checker, joints: list, base_body, base_
         axes.append(X_WF.rotation().matrix() @ np.asarray(j.revolute_axis()))
         points.append(X_WF.translation())
     moved = [set(plant.GetBodiesKinematicallyAffectedBy([j.index()])) for j in joints]
+    carried = {base_body.index()}  # V and what is outboard of it: the robot
+    for k in plant.GetJointIndices():
+        if plant.get_joint(k).child_body().index() == base_body.index():
+            carried |= set(plant.GetBodiesKinematicallyAffectedBy([k]))
     model = scene_graph.model_inspector()
     ids = list(model.GetAllGeometryIds(Role.kProximity))
     world = plant.world_body().index()
@@ -180,6 +197,8 @@ def free_certificate(plant, scene_graph, checker, joints: list, base_body, base_
         R_WG = X_WG.rotation().matrix()
         if body.index() == world:
             link = -1
+        elif body.index() not in carried:
+            return None  # geometry on a virtual base body: not rigid with V
         else:
             chain = [k for k in range(len(joints)) if body.index() in moved[k]]
             if chain != list(range(len(chain))):
@@ -239,8 +258,8 @@ def warm_up() -> None:
     after), so that a CPU budget started afterwards does not pay for it."""
     Z3, I = np.zeros((1, 3)), np.zeros(1, dtype=np.int64)
     _kernel()(np.zeros((0, 1)), Z3, Z3, I, np.zeros(1, np.bool_), np.zeros(1, np.bool_), Z3, Z3, np.zeros(1),
-              np.zeros((1, 3, 3)), Z3, Z3, Z3, np.zeros((1, 3, 3)), I, I, np.zeros(1), TOLERANCE, False,
-              np.zeros(0, np.int8))
+              np.zeros((1, 3, 3)), Z3, Z3, Z3, np.zeros((1, 3, 3)), I, I, np.zeros(1), TOLERANCE,
+              COLLISION_TOLERANCE, False, np.zeros(0, np.int8))
 
 
 def _kernel():

@@ -123,12 +123,12 @@ def solve_task(task, config: RunConfig, *, trace_path: Path | None = None, progr
     When the reachability precheck (``SolverOptions.precheck``) finds a goal no base can reach, returns
     at once, with no evaluation and ``stopped == "unreachable"`` (``solver.precheck`` says why)."""
     from drake_bpo.optimizers.base import Budget, RunResult, make_optimizer, optimizer_names, run
-    from drake_bpo.geometry.distance_bounds import warm_up
+    from drake_bpo.run.kernels import warm_up
     from drake_bpo.model.space import make_space
 
     optimizer, space_name, seed = config.optimizer, config.space, config.seed
     optimizer_names()  # import the optimizer modules (skopt, pygad: ~1 s) before the budget starts
-    warm_up()  # and compile (or load) the distance bounds' kernel
+    warm_up()  # and compile (or load) the numba kernels
     if solver is None:  # decompose new mesh obstacles before the budget starts (see meshes.prepare)
         from drake_bpo.geometry.meshes import prepare
 

@@ -48,27 +48,15 @@ def cyclic_orders(n: int) -> list[tuple[int, ...]]:
 
 def held_karp_order(D: np.ndarray) -> tuple[int, ...]:
     """The shortest closed tour through every goal for the symmetric goal-to-goal costs D (n × n),
-    exactly, by Held–Karp's dynamic programming over subsets (O(2ⁿ n²)); starts at goal 0."""
+    exactly, by Held–Karp's dynamic programming over subsets (O(2ⁿ n²), compiled: ~0.1 ms for 10
+    goals); starts at goal 0."""
     n = len(D)
     if n <= 3:
         return tuple(range(n))
+    from drake_bpo.pipeline.motion._held_karp import held_karp_tables
+
     full = 1 << (n - 1)
-    best = np.full((full, n), np.inf)
-    parent = np.full((full, n), -1, dtype=int)
-    for j in range(1, n):
-        best[1 << (j - 1), j] = D[0, j]
-    for S in range(1, full):
-        for j in range(1, n):
-            bit = 1 << (j - 1)
-            if not S & bit or not np.isfinite(best[S, j]):
-                continue
-            for k in range(1, n):
-                kb = 1 << (k - 1)
-                if S & kb:
-                    continue
-                v = best[S, j] + D[j, k]
-                if v < best[S | kb, k]:
-                    best[S | kb, k], parent[S | kb, k] = v, j
+    best, parent = held_karp_tables(np.ascontiguousarray(D, dtype=float))
     S = full - 1
     j = int(np.argmin(best[S, 1:] + D[1:, 0])) + 1
     tour = []
