@@ -186,3 +186,14 @@ def test_what_the_bounds_certify_is_free_for_ur10s_mesh_links():
     scene = Scene(task, ur10, SceneOptions(margin=0.012))
     certified, free = _certified_are_free(scene, RigidTransform(np.mean(task.base.position_bounds(), axis=0)), count=400)
     assert certified >= 0.3 * free, (certified, free)
+    # where the bounds settle too few configurations (UR10's hulls inside capsules, 0.2 m of padding:
+    # every pair is "near" and no mesh is exact), the screen drops them after its trial
+    import drake_bpo.geometry.collision_screen as cs
+
+    loose = Scene(task, ur10, SceneOptions(margin=0.2))
+    screen, placed = loose.screen, loose.at(RigidTransform(np.mean(task.base.position_bounds(), axis=0)))
+    assert screen.certificate is not None
+    for q in _configurations(loose, np.random.default_rng(2), cs.BOUNDS_TRIAL + 10):
+        full = placed.full_q(q)
+        assert screen.config_free(full) == bool(loose.checker.CheckConfigCollisionFree(full))
+    assert screen.certificate is None

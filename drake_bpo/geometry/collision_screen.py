@@ -43,6 +43,12 @@ from drake_bpo.geometry.distance_bounds import FreeCertificate
 
 #: Scenes with more proximity geometries than this are decided by the checker alone.
 MAX_SCREEN_GEOMETRIES = 400
+#: The distance bounds are dropped for the rest of a scene's life when, of the first
+#: BOUNDS_TRIAL configurations they were asked, they settled fewer than BOUNDS_MIN_SHARE: shapes
+#: whose enclosures are too loose (UR10's meshes, neighbouring links' capsules overlapping at every
+#: configuration) would only add their cost. A count, not a clock: the verdicts are the same either way.
+BOUNDS_TRIAL = 1000
+BOUNDS_MIN_SHARE = 0.25
 
 _CUBE = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 
@@ -95,7 +101,8 @@ class CollisionScreen:
     Attributes:
         checker: the scene's collision checker, which decides what the screen cannot.
         robot_growth, obstacle_growth: how much [m] the outer context grows robot and world geometry.
-        certificate: the distance bounds tried before both queries, or None.
+        certificate: the distance bounds tried before both queries, or None (also once dropped: see
+            :data:`BOUNDS_TRIAL`).
         queries: counts of configurations decided by each test ("certified", "outer", "inner", "checker").
     """
 
@@ -103,6 +110,7 @@ class CollisionScreen:
                  robot_growth: float, obstacle_growth: float, grown: dict,
                  certificate: FreeCertificate | None = None):
         self.checker, self.plant, self.certificate = checker, plant, certificate
+        self._bounds_asked = self._bounds_settled = 0
         self.robot_growth, self.obstacle_growth = robot_growth, obstacle_growth
         self._port = scene_graph.get_query_output_port()
         self._inner = diagram.CreateDefaultContext()
@@ -140,10 +148,19 @@ class CollisionScreen:
         checker would (a query FCL cannot answer)."""
         if self.certificate is not None:
             verdict = self.certificate.verdicts(q_full)[0]
+            self._review_bounds(1, int(verdict != 0))
             if verdict != 0:
                 self.queries["certified"] += 1
                 return bool(verdict > 0)
         return self._queried(q_full)
+
+    def _review_bounds(self, asked: int, settled: int) -> None:
+        """Count what the bounds settled; drop them after their trial if they settled too few."""
+        before = self._bounds_asked
+        self._bounds_asked += asked
+        self._bounds_settled += settled
+        if before < BOUNDS_TRIAL <= self._bounds_asked and self._bounds_settled < BOUNDS_MIN_SHARE * self._bounds_asked:
+            self.certificate = None
 
     def _queried(self, q_full: np.ndarray) -> bool:
         """:meth:`config_free` by the outer query, then the inner one and the checker."""
@@ -187,9 +204,12 @@ class CollisionScreen:
         certified = np.zeros(len(ends) + len(samples), dtype=np.int8)
         if self.certificate is not None and len(certified):  # one batch: the ends and every sample between
             certified = self.certificate.verdicts(np.vstack([*ends, samples]) if ends else samples, stop=True)
-            if (certified < 0).any():  # a sample collides for certain: so does the edge
+            colliding = np.flatnonzero(certified < 0)
+            if len(colliding):  # a sample collides for certain: so does the edge
+                self._review_bounds(int(colliding[0]) + 1, int(np.count_nonzero(certified)))
                 self.queries["certified"] += 1
                 return False
+            self._review_bounds(len(certified), int(certified.sum()))
             self.queries["certified"] += int(certified.sum())
         for q, free in zip(ends, certified):
             if not free and not self._queried(q):
