@@ -60,10 +60,11 @@ SNAPSHOTS = {
         "--workers 1 --goal-order file, with the code before closed-form IK and after it"),
     "fast_evaluation": Snapshot(
         "fast_evaluation",
-        tuple((f"bench_eval_final/quality_{code}_hard/{i}", code) for code in ("before", "after") for i in range(10)),
-        "studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --sets hard (drake-bpo bench "
-        "of random, sgd, tpe on BPO24 hard 0-9; seed 1; xyz; file order; 60 s CPU), the code before closed-form IK "
-        "and the landed code task by task in turn"),
+        tuple((f"bench_eval_bounds3/quality_{code}_hard/{i}", code) for code in ("before", "after") for i in range(10)),
+        "studies/bench_eval.py quality --python ../old/.venv/bin/python --budget 60 --sets hard --out "
+        "out/bench_eval_bounds3 (drake-bpo bench of random, sgd, tpe on BPO24 hard 0-9; seed 1; xyz; file order; "
+        "60 s CPU), the code before closed-form IK and the landed code (closed-form IK, the distance bounds and the "
+        "collision screen) task by task in turn"),
     "long_random": Snapshot(
         "long_random", (("best_known/long_random", "300 s"),),
         "drake-bpo bench (random search, 300 s CPU, seed 1, xyz_rotvec, free goal order): the long runs of the "

@@ -95,7 +95,8 @@ def test_the_enclosing_shapes_hold_their_shapes():
     box = Box(0.1, 0.3, 0.2)
     assert _contains(corners * [0.05, 0.15, 0.1], *_enclosing_capsule(box))
     cylinder = Cylinder(0.05, 0.4)
-    rim = np.array([[0.05 * np.cos(t), 0.05 * np.sin(t), z] for t in np.linspace(0, 2 * np.pi, 50) for z in (-0.2, 0.2)])
+    rim = np.array([[0.05 * np.cos(t), 0.05 * np.sin(t), z]
+                    for t in np.linspace(0, 2 * np.pi, 50) for z in (-0.2, 0.2)])
     assert _contains(rim, *_enclosing_capsule(cylinder))
     cloud = rng.normal(0.0, [0.3, 0.1, 0.05], (200, 3))
     convex = Convex(np.asfortranarray(cloud.T), "cloud")
@@ -116,7 +117,8 @@ def _certified_are_free(scene: Scene, X_WB: RigidTransform, seed: int = 0, count
     rng = np.random.default_rng(seed)
     qs = _configurations(scene, rng, count)
     free0 = np.array([checker.CheckConfigCollisionFree(placed.full_q(q)) for q in qs])
-    qs = np.vstack([qs, np.repeat(qs[free0], 3, axis=0) + rng.normal(0.0, 0.05, (3 * int(free0.sum()), scene.num_joints))])
+    near = np.repeat(qs[free0], 3, axis=0)
+    qs = np.vstack([qs, near + rng.normal(0.0, 0.05, near.shape)])
     full = np.array([placed.full_q(q) for q in qs])
     verdicts = certificate.verdicts(full)
     certified = verdicts == 1
@@ -166,7 +168,8 @@ def test_the_bounds_move_with_the_base_and_stand_aside_where_they_do_not_apply()
     scene = Scene(task, options=SceneOptions(margin=0.012))
     lo, hi = task.base.position_bounds()
     for k, p in enumerate((lo, hi, (lo + hi) / 2)):  # one certificate, re-placed at each base
-        _certified_are_free(scene, RigidTransform(RotationMatrix(Rotation.from_euler("z", k).as_matrix()), p), seed=k, count=200)
+        X_WB = RigidTransform(RotationMatrix(Rotation.from_euler("z", k).as_matrix()), p)
+        _certified_are_free(scene, X_WB, seed=k, count=200)
     off = Scene(task, options=SceneOptions(margin=0.012, bounds=False))
     assert off.screen is not None and off.screen.certificate is None
     # an arm described by a part of its joints: other joints would move geometry the bounds cannot place
@@ -184,7 +187,8 @@ def test_what_the_bounds_certify_is_free_for_ur10s_mesh_links():
     ur10 = load_robot(robots / "ur_description/urdf/ur10_robot.urdf")
     task = task_from_dict(generate_task("hard", 4))
     scene = Scene(task, ur10, SceneOptions(margin=0.012))
-    certified, free = _certified_are_free(scene, RigidTransform(np.mean(task.base.position_bounds(), axis=0)), count=400)
+    X_WB = RigidTransform(np.mean(task.base.position_bounds(), axis=0))
+    certified, free = _certified_are_free(scene, X_WB, count=400)
     assert certified >= 0.3 * free, (certified, free)
     # where the bounds settle too few configurations (UR10's hulls inside capsules, 0.2 m of padding:
     # every pair is "near" and no mesh is exact), the screen drops them after its trial

@@ -159,7 +159,8 @@ class CollisionScreen:
         before = self._bounds_asked
         self._bounds_asked += asked
         self._bounds_settled += settled
-        if before < BOUNDS_TRIAL <= self._bounds_asked and self._bounds_settled < BOUNDS_MIN_SHARE * self._bounds_asked:
+        trial_ends = before < BOUNDS_TRIAL <= self._bounds_asked
+        if trial_ends and self._bounds_settled < BOUNDS_MIN_SHARE * self._bounds_asked:
             self.certificate = None
 
     def _queried(self, q_full: np.ndarray) -> bool:
@@ -234,6 +235,7 @@ class CollisionScreen:
         finally:
             self.queries["outer"] += outer_free
         return True
+
 
 def collision_screen(diagram, plant, scene_graph, checker: SceneGraphCollisionChecker,
                      certificate: FreeCertificate | None = None) -> CollisionScreen | None:
