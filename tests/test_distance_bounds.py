@@ -58,7 +58,7 @@ def test_each_bound_is_below_the_distance_and_close_to_it():
         capsule = _fcl(fcl.Capsule(r, length), R2, p)
         d = _segment_box_distance(a, b, c, R, h) - r
         if d > 1e-4:  # apart: the bound is below the distance, within the search's tolerance
-            lower = kernel._segment_box_lower(a, b, c, R, h) - r
+            lower = kernel._segment_box(a, b, c, R, h, np.inf, -np.inf)[0] - r
             assert d - 1e-5 <= lower <= d + 1e-12, (lower, d)
             for clear, touch in ((d / 2 + r, -np.inf), (np.inf, d + 2 * r)):  # the early returns
                 early, upper = kernel._segment_box(a, b, c, R, h, clear, touch)
@@ -127,7 +127,6 @@ def _certified_are_free(scene: Scene, X_WB: RigidTransform, seed: int = 0, count
     assert len(wrong) == 0, qs[wrong[:3]]
     wrong = np.nonzero((verdicts == -1) & free)[0]
     assert len(wrong) == 0, qs[wrong[:3]]
-    assert np.array_equal(certified, certificate.free(full))
     return int(certified.sum()), int(free.sum())
 
 

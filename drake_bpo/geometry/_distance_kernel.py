@@ -26,12 +26,6 @@ def _point_box(x0, x1, x2, c, R, h):
 
 
 @njit(cache=True)
-def _segment_box_lower(a, b, c, R, h):
-    """A lower bound [m] on the distance from the segment a→b to the box (see :func:`_segment_box`)."""
-    return _segment_box(a, b, c, R, h, math.inf, -math.inf)[0]
-
-
-@njit(cache=True)
 def _segment_box(a, b, c, R, h, clear, touch):
     """(lower, upper) bounds [m] on the distance from the segment a→b to the box. The point–box
     distance f is convex along the segment; golden-section search keeps its minimiser in the bracket

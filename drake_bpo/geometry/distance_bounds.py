@@ -56,10 +56,8 @@ def _enclosing_capsule(shape) -> tuple[np.ndarray, np.ndarray, float] | None:
         half = z * shape.length() / 2
         return -half, half, shape.radius()
     if isinstance(shape, Box):
-        h = np.array([shape.width(), shape.depth(), shape.height()]) / 2
-        k = int(np.argmax(h))
-        axis = np.eye(3)[k] * h[k]
-        return -axis, axis, float(np.linalg.norm(np.delete(h, k)))
+        tip, r = _box_capsule(np.array([shape.width(), shape.depth(), shape.height()]) / 2)
+        return -tip, tip, r
     if isinstance(shape, (Convex, Mesh)):  # proximity treats a Mesh as its convex hull
         hull = shape.GetConvexHull()
         V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
@@ -93,11 +91,11 @@ def _enclosing_box(shape) -> tuple[np.ndarray, np.ndarray] | None:
     return None
 
 
-def _box_capsule_tip(h: np.ndarray) -> np.ndarray:
-    """The tip (in the box's frame) of the capsule that holds a box of half extents h: along its
-    longest axis, from −tip to tip (see :func:`_enclosing_capsule`)."""
+def _box_capsule(h: np.ndarray) -> tuple[np.ndarray, float]:
+    """(tip, r): the capsule from −tip to tip (in the box's frame), radius r [m], that holds a box of
+    half extents h: along its longest axis."""
     k = int(np.argmax(h))
-    return np.eye(3)[k] * h[k]
+    return np.eye(3)[k] * h[k], float(np.linalg.norm(np.delete(h, k)))
 
 
 class FreeCertificate:
@@ -105,9 +103,6 @@ class FreeCertificate:
 
     Frames: V is the virtual base's last body (the robot's base B is welded to it), where the arm's
     kinematics are written; obstacles are moved into V once per base pose.
-
-    Attributes:
-        pairs: the number of geometry pairs it bounds (those the checker checks).
     """
 
     def __init__(self, plant, base_body, base_q_index: np.ndarray, arm_q_index: np.ndarray,
@@ -120,7 +115,6 @@ class FreeCertificate:
         self._pairs = pairs
         self._base_key: bytes | None = None
         self._fixed: tuple | None = None
-        self.pairs = len(pairs[0])
 
     def _fixed_in_base(self, q_full: np.ndarray) -> tuple:
         """The obstacles' boxes in V for the base coordinates in q_full (computed once per base)."""
@@ -151,10 +145,6 @@ class FreeCertificate:
                   g["half"], fixed_a, fixed_b, fixed_R, self._pairs[0], self._pairs[1], self._pairs[2],
                   TOLERANCE, COLLISION_TOLERANCE, stop, out)
         return out
-
-    def free(self, samples_full: np.ndarray) -> np.ndarray:
-        """A bool (N,): the configurations :meth:`verdicts` certifies free."""
-        return self.verdicts(samples_full) == 1
 
 
 def free_certificate(plant, scene_graph, checker, joints: list, base_body, base_q_index: np.ndarray,
@@ -210,8 +200,8 @@ def free_certificate(plant, scene_graph, checker, joints: list, base_body, base_
                 return None
             c, h = enclosing
             center = X_WG @ c
-            add(shape, link, True, center, center + R_WG @ _box_capsule_tip(h),
-                float(np.linalg.norm(np.delete(h, int(np.argmax(h))))), R_WG, h)
+            tip, r = _box_capsule(h)
+            add(shape, link, True, center, center + R_WG @ tip, r, R_WG, h)
             continue
         enclosing = _enclosing_capsule(shape)
         if enclosing is None:
