@@ -88,9 +88,10 @@ class SceneOptions:
             checker's verdict, and by the checker's signed distances only where they do not
             (:mod:`drake_bpo.geometry.collision_screen`: the same verdicts, 2-5x fewer microseconds per
             configuration). False: the checker decides every configuration (the validator's scene).
-        bounds: with the screen, certify configurations free first by distance lower bounds between
-            enclosing capsules and boxes, compiled (:mod:`drake_bpo.geometry.distance_bounds`: the
-            same verdicts, ~2.5 µs a configuration against the screen's 10–25 µs).
+        bounds: with the screen, settle configurations first by distance bounds between enclosing
+            capsules and boxes, compiled (:mod:`drake_bpo.geometry.distance_bounds`): free for certain,
+            or colliding for certain between exact shapes; the same verdicts, ~2 µs a configuration
+            against the screen's 10–25 µs. Dropped where they settle too few (see the screen).
     """
 
     edge_step_size: float = 0.05
